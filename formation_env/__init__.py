@@ -1,1 +1,30 @@
-"""formation_env: formation keeping among obstacles, with a Nash-game reference controller."""
+"""formation_env: formation keeping among obstacles, with a Nash-game reference controller.
+
+>>> import formation_env
+>>> sc = formation_env.get_scenario("Formation-MovingObstacle-v0")
+>>> policy = formation_env.NashNSBBCPolicy(sc, avoid="all")
+>>> result = formation_env.simulate(sc, policy, seed=0)
+"""
+
+from .errors import (DisconnectedGraphError, FormationEnvError, InvalidArgumentError,
+                     NoEquilibriumError, ShapeError, UnknownScenarioError)
+from .formation import Formation, grid, line, triangle, wedge
+from .game import FormationGame, GameSolution
+from .metrics import compute_metrics
+from .nsb import NSBParams
+from .obstacles import Obstacle
+from .policy import NashNSBBCPolicy, PolicyStep
+from .reference import Circle, StraightLine, Waypoints
+from .scenarios import RandomObstacles, Scenario, get_scenario, list_scenarios, register
+from .simulate import SimulationResult, simulate
+from .state import StateLayout
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Circle", "DisconnectedGraphError", "Formation", "FormationEnvError", "FormationGame",
+    "GameSolution", "InvalidArgumentError", "NSBParams", "NashNSBBCPolicy", "NoEquilibriumError",
+    "Obstacle", "PolicyStep", "RandomObstacles", "Scenario", "ShapeError", "SimulationResult",
+    "StateLayout", "StraightLine", "UnknownScenarioError", "Waypoints", "compute_metrics",
+    "get_scenario", "grid", "line", "list_scenarios", "register", "simulate", "triangle", "wedge",
+]

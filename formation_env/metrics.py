@@ -1,0 +1,108 @@
+"""Episode metrics, computed from recorded arrays only (so they can be checked by hand).
+
+Definitions (vehicles are discs of radius ``rv``; obstacles count only while present):
+
+* obstacle clearance ``|p_i - c_k| - r_k - rv`` [m]; a **contact** while it is < 0.
+  ``obstacle_collisions`` counts contact events (a vehicle–obstacle pair entering contact),
+  ``vehicles_in_contact`` the distinct vehicles that ever touched an obstacle.
+* vehicle clearance ``|p_i - p_j| - 2 rv``; ``vehicle_collisions`` counts pairs entering contact.
+* formation error: per edge ``|(p_h - p_t) - (o_h - o_t)|``; ``formation_error_rms`` is the
+  RMS over edges and steps, ``_peak`` the largest, ``_final`` the RMS over edges at the end.
+* tracking error: ``|p_leader - p_ref|``, RMS and peak.
+* ``recovery_time``: from the last step at which a vehicle is within ``near`` (1 m) of a
+  present obstacle's surface (0 if never) until the RMS formation error falls below
+  ``tol`` (0.05 m) for good; ``inf`` if it never does.
+* ``control_effort``: ``sum_t sum_i |u_i|^2 dt`` [m^2/s^3].
+* ``avoidance_share``: share of steps in which the obstacle task is in charge of a vehicle;
+  ``saturation_share``: share of vehicle-steps with a command at the bound.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+RECOVERY_TOL = 0.05  # [m] RMS formation error counted as "recovered"
+NEAR = 1.0  # [m] clearance below which a vehicle is "at" an obstacle
+
+
+def _entries(flag: np.ndarray) -> int:
+    """Number of False -> True transitions along axis 0 (a True first step counts)."""
+    f = flag.astype(np.int8)
+    return int(f[0].sum() + np.clip(np.diff(f, axis=0), 0, None).sum())
+
+
+def compute_metrics(*, t, p, u, p_ref_leader, formation, vehicle_radius, obs_p, obs_r,
+                    obs_present, nsb_active, saturated, dt) -> dict[str, float]:
+    """Metrics of one episode.
+
+    Parameters
+    ----------
+    t : (S+1,) times; p : (S+1, N, m) positions; u : (S, N, m) commands.
+    p_ref_leader : (S+1, m) the leader's nominal reference position.
+    formation : Formation; vehicle_radius : float
+    obs_p : (S+1, K, m); obs_r : (K,); obs_present : (S+1, K)
+    nsb_active, saturated : (S, N) bool; dt : float
+    """
+    out: dict[str, float] = {}
+    K = obs_r.shape[0]
+    if K:
+        dist = np.linalg.norm(p[:, :, None, :] - obs_p[:, None, :, :], axis=-1)
+        clear = dist - obs_r - vehicle_radius
+        clear = np.where(obs_present[:, None, :], clear, np.inf)
+        contact = clear < 0
+        out["obstacle_collisions"] = _entries(contact)
+        out["vehicles_in_contact"] = int(contact.any(axis=(0, 2)).sum())
+        out["min_obstacle_clearance"] = float(clear.min())
+        near = np.flatnonzero((clear < NEAR).any(axis=(1, 2)))
+        t_last = float(t[near[-1]]) if near.size else float(t[0])
+    else:
+        out["obstacle_collisions"] = 0
+        out["vehicles_in_contact"] = 0
+        out["min_obstacle_clearance"] = math.inf
+        t_last = float(t[0])
+    N = p.shape[1]
+    if N > 1:
+        iu = np.triu_indices(N, 1)
+        dv = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)[:, iu[0], iu[1]]
+        out["vehicle_collisions"] = _entries(dv < 2 * vehicle_radius)
+        out["min_vehicle_clearance"] = float(dv.min() - 2 * vehicle_radius)
+    else:
+        out["vehicle_collisions"] = 0
+        out["min_vehicle_clearance"] = math.inf
+    if formation.edges:
+        fe = formation.shape_error(p)                          # (S+1, q)
+        per_step = np.sqrt(np.mean(fe ** 2, axis=1))
+        out["formation_error_rms"] = float(np.sqrt(np.mean(fe ** 2)))
+        out["formation_error_peak"] = float(fe.max())
+        out["formation_error_final"] = float(per_step[-1])
+        after = t >= t_last
+        bad = np.flatnonzero(after & (per_step >= RECOVERY_TOL))
+        if bad.size == 0:
+            out["recovery_time"] = 0.0
+        elif bad[-1] == len(t) - 1:
+            out["recovery_time"] = math.inf
+        else:
+            out["recovery_time"] = float(t[bad[-1] + 1] - t_last)
+    else:
+        for k in ("formation_error_rms", "formation_error_peak", "formation_error_final",
+                  "recovery_time"):
+            out[k] = 0.0
+    track = np.linalg.norm(p[:, formation.leader] - p_ref_leader, axis=-1)
+    out["tracking_error_rms"] = float(np.sqrt(np.mean(track ** 2)))
+    out["tracking_error_peak"] = float(track.max())
+    out["control_effort"] = float(np.sum(u ** 2) * dt)
+    out["avoidance_share"] = float(nsb_active.any(axis=1).mean()) if nsb_active.size else 0.0
+    out["saturation_share"] = float(saturated.mean()) if saturated.size else 0.0
+    return out
+
+
+#: Display order and units for tables.
+METRIC_UNITS = {
+    "obstacle_collisions": "", "vehicles_in_contact": "", "min_obstacle_clearance": "m",
+    "vehicle_collisions": "", "min_vehicle_clearance": "m", "formation_error_rms": "m",
+    "formation_error_peak": "m", "formation_error_final": "m", "tracking_error_rms": "m",
+    "tracking_error_peak": "m", "recovery_time": "s", "control_effort": "m²/s³",
+    "avoidance_share": "", "saturation_share": "",
+}

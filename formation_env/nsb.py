@@ -1,0 +1,177 @@
+r"""Null-space-based behavioural control (thesis Sec. 5.5), made consistent for double integrators.
+
+The thesis writes the obstacle task at velocity level and adds its output to an
+acceleration command. Here the task is written at acceleration level instead. For a vehicle
+at ``p`` with velocity ``v`` and an obstacle at ``p_o`` moving at constant ``v_o``:
+
+.. math::
+    q = p - p_o,\ \sigma = |q|,\ \hat r = q / \sigma,\ \dot\sigma = \hat r^T \dot q,\quad
+    \ddot\sigma = \hat r^T a + (|\dot q|^2 - \dot\sigma^2) / \sigma .
+
+The task asks ``sigma`` to behave like a damped spring toward the safety radius ``d``:
+``sigma_dd* = k_p (d - sigma) - k_d sigma_d``. With ``J = r^T`` (``J^+ = r``, null-space
+projector ``N = I - r r^T``) the command is
+
+.. math::
+    a = J^+ \left(k_p (d - \sigma) - k_d \dot\sigma - \frac{|\dot q|^2 - \dot\sigma^2}{\sigma}\right)
+        + N u_{nom},
+
+i.e. the radial part is exactly the task, the tangential part is the nominal (Nash)
+command, the secondary task projected onto the null space of the primary one. Several active
+obstacles stack their Jacobians (``J^+`` is the pseudo-inverse).
+
+**When the task is in charge** (a set-based reading of the thesis's switching rule). It is
+active when the obstacle is present, the vehicle is inside the activation circle, and the
+nominal command conflicts with the task (its radial acceleration is below the task's).
+Because the task and the nominal agree at the release point, the command is continuous
+there. The activation circle is the safety circle widened by the distance the vehicle
+closes in ``lookahead`` seconds: ``sigma < d + lookahead * max(0, -sigma_d)``. With the
+default ``lookahead = 2 / k_d`` (= 1 / omega for the critically damped loop) a vehicle that
+closes in at any speed settles onto the safety circle without overshoot, instead of sinking
+into it by ``|sigma_d| / (e omega)`` as it would if activated at ``d``. Once active, the task
+stays in charge up to ``(1 + hysteresis)`` times that radius: the band stops chattering.
+
+**Head-on deadlock.** When the nominal command points straight at the obstacle, its
+projection vanishes and the vehicle would stall on the circle. While a task is active the
+vehicle keeps a side (chosen when it activates: the side its velocity relative to the
+obstacle already passes on, so that vehicles on the same side of an obstacle go round it
+the same way; else the side of the nominal's tangential component; else +90 degrees) and its tangential
+acceleration is at least ``min_slide`` times the nominal's inward push.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validate import positive
+
+
+@dataclass(frozen=True)
+class NSBParams:
+    """Gains of the obstacle task.
+
+    Parameters
+    ----------
+    k_p : float
+        Radial stiffness [1/s^2]. The thesis's Lambda_o = 0.01 (velocity level) pushes out
+        almost nothing; the default 4 with ``k_d = 4`` is a critically damped radial loop
+        with a natural frequency of 2 rad/s.
+    k_d : float
+        Radial damping [1/s].
+    hysteresis : float
+        Release band as a fraction of the safety radius.
+    min_slide : float
+        Deadlock escape: least tangential acceleration as a multiple of the inward push.
+    lookahead : float or None
+        Widening of the activation circle per unit closing speed [s]; ``None`` means
+        ``2 / k_d``.
+    """
+
+    k_p: float = 4.0
+    k_d: float = 4.0
+    hysteresis: float = 0.2
+    min_slide: float = 0.5
+    lookahead: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("k_p", "k_d"):
+            positive(name, getattr(self, name))
+        positive("hysteresis", self.hysteresis, allow_zero=True)
+        positive("min_slide", self.min_slide, allow_zero=True)
+        if self.lookahead is not None:
+            positive("lookahead", self.lookahead, allow_zero=True)
+
+    @property
+    def lookahead_s(self) -> float:
+        """The look-ahead in use [s]."""
+        return 2.0 / self.k_d if self.lookahead is None else float(self.lookahead)
+
+
+def _tangent(r_hat: np.ndarray, u_nom: np.ndarray) -> np.ndarray:
+    """A unit tangent to the circle at every (vehicle, obstacle) pair, shape like r_hat."""
+    m = r_hat.shape[-1]
+    if m == 2:
+        return np.stack([-r_hat[..., 1], r_hat[..., 0]], axis=-1)
+    if m == 1:
+        return np.zeros_like(r_hat)
+    # m = 3: along the nominal's tangential part, else perpendicular to r and z (or x)
+    u = np.broadcast_to(u_nom, r_hat.shape)
+    t = u - np.sum(u * r_hat, -1, keepdims=True) * r_hat
+    fallback = np.cross(r_hat, np.array([0.0, 0.0, 1.0]))
+    fallback = np.where(np.linalg.norm(fallback, axis=-1, keepdims=True) < 1e-6,
+                        np.cross(r_hat, np.array([1.0, 0.0, 0.0])), fallback)
+    t = np.where(np.linalg.norm(t, axis=-1, keepdims=True) < 1e-9, fallback, t)
+    return t / np.linalg.norm(t, axis=-1, keepdims=True)
+
+
+def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_prev, side_prev,
+                params: NSBParams):
+    """NSB acceleration of every vehicle against every obstacle, batched.
+
+    Parameters
+    ----------
+    p, v, u_nom : ndarray (B, N, m)
+        Positions, velocities and nominal (Nash) accelerations.
+    obs_p, obs_v : ndarray (B, K, m)
+        Obstacle positions and velocities.
+    obs_present : ndarray (B, K) or (B, N, K) of bool
+        Whether each obstacle is there (for each vehicle, in the second form: a vehicle
+        treated as an obstacle is absent for itself).
+    safety_radius : ndarray (B, K) or (B, N, K)
+        d of every obstacle [m].
+    active_prev, side_prev : ndarray (B, N, K)
+        Which tasks were active the step before, and their chosen side (+1, -1; 0 if none).
+    params : NSBParams
+
+    Returns
+    -------
+    a : ndarray (B, N, m)
+        Commanded accelerations.
+    active, side : ndarray (B, N, K)
+        Updated task states (feed them back next step).
+    """
+    if obs_p.shape[1] == 0:
+        return u_nom.copy(), np.zeros(active_prev.shape, bool), np.zeros(side_prev.shape)
+    q = p[:, :, None, :] - obs_p[:, None, :, :]                    # (B, N, K, m)
+    sigma = np.linalg.norm(q, axis=-1)
+    safe = np.maximum(sigma, 1e-12)
+    r_hat = q / safe[..., None]
+    qd = v[:, :, None, :] - obs_v[:, None, :, :]
+    sigma_d = np.sum(r_hat * qd, axis=-1)
+    centripetal = np.maximum(np.sum(qd * qd, axis=-1) - sigma_d ** 2, 0.0) / safe
+    d = safety_radius[:, None, :] if np.ndim(safety_radius) == 2 else safety_radius
+    present = obs_present[:, None, :] if np.ndim(obs_present) == 2 else obs_present
+    required = params.k_p * (d - sigma) - params.k_d * sigma_d - centripetal  # r^T a wanted
+    u_b = u_nom[:, :, None, :]
+    radial_nom = np.sum(r_hat * u_b, axis=-1)
+    reach = d + params.lookahead_s * np.maximum(-sigma_d, 0.0)
+    zone = (sigma < reach) | (active_prev & (sigma < reach * (1.0 + params.hysteresis)))
+    active = present & zone & (radial_nom < required)
+
+    tangent = _tangent(r_hat, u_b)
+    tang_nom = np.sum(tangent * u_b, axis=-1)
+    tang_rel = np.sum(tangent * qd, axis=-1)
+    fresh = np.where(np.abs(tang_rel) > 1e-3, np.sign(tang_rel),
+                     np.where(np.abs(tang_nom) > 1e-9, np.sign(tang_nom), 1.0))
+    side = np.where(active, np.where(active_prev & (side_prev != 0), side_prev, fresh), 0.0)
+
+    a = u_nom.copy()
+    rows = np.flatnonzero(active.any(axis=2).reshape(-1))
+    if rows.size == 0:
+        return a, active, side
+    B, N, K, m = q.shape
+    flat = lambda x: x.reshape(B * N, K, *x.shape[3:])[rows]  # noqa: E731
+    act = flat(active)
+    # deadlock escape: at least min_slide x inward push along the kept side
+    need = params.min_slide * np.maximum(-flat(radial_nom), 0.0)
+    have = flat(side) * flat(tang_nom)
+    boost = np.where(act, np.maximum(need - have, 0.0) * flat(side), 0.0)
+    u = u_nom.reshape(B * N, m)[rows] + np.einsum("rk,rkm->rm", boost, flat(tangent))
+    J = np.where(act[..., None], flat(r_hat), 0.0)                  # (R, K, m)
+    x = np.where(act, flat(required), 0.0)                          # (R, K)
+    Jp = np.linalg.pinv(J)                                          # (R, m, K)
+    out = np.einsum("rmk,rk->rm", Jp, x - np.einsum("rkm,rm->rk", J, u)) + u
+    a.reshape(B * N, m)[rows] = out
+    return a, active, side

@@ -1,0 +1,77 @@
+"""Circular (spherical for m = 3) obstacles: static, moving at constant velocity, appearing.
+
+An obstacle's centre at time t is ``center + velocity * t`` (``center`` is where it is at
+t = 0, whether or not it has appeared). Before ``appear_time`` it is neither seen nor
+touched: it is absent from the controller's view and from the collision metrics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validate import finite_array, frozen, positive
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacle:
+    """One obstacle.
+
+    Parameters
+    ----------
+    center : array_like (m,)
+        Position at t = 0 [m].
+    radius : float
+        Radius [m], > 0.
+    velocity : array_like (m,), optional
+        Constant velocity [m/s]; zero (static) by default.
+    appear_time : float, optional
+        Time [s] at which it appears; 0 (present from the start) by default.
+    """
+
+    center: np.ndarray
+    radius: float
+    velocity: np.ndarray | None = None
+    appear_time: float = 0.0
+
+    def __post_init__(self) -> None:
+        c = finite_array("center", self.center, ndim=1)
+        v = np.zeros_like(c) if self.velocity is None else finite_array(
+            "velocity", self.velocity, shape=c.shape)
+        object.__setattr__(self, "center", frozen(c))
+        object.__setattr__(self, "velocity", frozen(v))
+        object.__setattr__(self, "radius", positive("radius", self.radius))
+        object.__setattr__(self, "appear_time", positive("appear_time", self.appear_time,
+                                                         allow_zero=True))
+
+    @property
+    def kind(self) -> str:
+        """``"static"``, ``"moving"`` or ``"appearing"`` (appearing wins)."""
+        if self.appear_time > 0:
+            return "appearing"
+        return "moving" if np.any(self.velocity != 0) else "static"
+
+
+def stack(obstacles, m: int) -> dict[str, np.ndarray]:
+    """Arrays ``center (K, m)``, ``velocity (K, m)``, ``radius (K,)``, ``appear (K,)``."""
+    K = len(obstacles)
+    out = {
+        "center": np.zeros((K, m)), "velocity": np.zeros((K, m)),
+        "radius": np.zeros(K), "appear": np.zeros(K),
+    }
+    for k, ob in enumerate(obstacles):
+        out["center"][k] = ob.center
+        out["velocity"][k] = ob.velocity
+        out["radius"][k] = ob.radius
+        out["appear"][k] = ob.appear_time
+    return out
+
+
+def at_time(arrays: dict[str, np.ndarray], t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions (..., K, m), velocities (..., K, m) and presence (..., K) at times t (...)."""
+    t = np.asarray(t, dtype=float)
+    pos = arrays["center"] + arrays["velocity"] * t[..., None, None]
+    vel = np.broadcast_to(arrays["velocity"], pos.shape)
+    present = t[..., None] >= arrays["appear"]
+    return pos, vel, present

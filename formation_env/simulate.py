@@ -1,0 +1,107 @@
+"""Run a scenario with a policy and record the trajectory and its metrics."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import obstacles as obs_mod
+from .dynamics import step
+from .errors import InvalidArgumentError, ShapeError
+from .metrics import compute_metrics
+from .scenarios import Scenario
+from .state import StateLayout
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A recorded episode (S steps, S+1 samples).
+
+    Attributes
+    ----------
+    scenario : Scenario (with its random parts drawn)
+    t : (S+1,) [s]; p, v, p_d, v_d : (S+1, N, m); u, u_nash : (S, N, m)
+    nsb_active, saturated : (S, N) bool
+    obs_p : (S+1, K, m); obs_present : (S+1, K) bool; obs_r : (K,)
+    metrics : dict of float (see :mod:`formation_env.metrics`)
+    """
+
+    scenario: Scenario
+    t: np.ndarray
+    p: np.ndarray
+    v: np.ndarray
+    p_d: np.ndarray
+    v_d: np.ndarray
+    u: np.ndarray
+    u_nash: np.ndarray
+    nsb_active: np.ndarray
+    saturated: np.ndarray
+    obs_p: np.ndarray
+    obs_present: np.ndarray
+    obs_r: np.ndarray
+    metrics: dict
+
+
+def simulate(scenario: Scenario, policy, seed: int | None = 0) -> SimulationResult:
+    """Simulate one episode of ``scenario`` under ``policy``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    policy : callable
+        Maps a global state (B, state_dim) to accelerations (B, N, m). If it has ``act``
+        (like :class:`~formation_env.NashNSBBCPolicy`), its Nash command and which task is
+        in charge are recorded too; if it has ``reset``, it is called first.
+    seed : int or None
+        Seeds the episode's random parts (random obstacles, initial noise).
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    if not callable(policy):
+        raise TypeError(f"policy must be callable, got {type(policy).__name__}")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+        raise TypeError(f"seed must be an int or None, got {seed!r}")
+    rng = np.random.default_rng(seed)
+    sc = scenario.realize(rng)
+    f = sc.formation
+    N, m, S = f.n_vehicles, f.dim, sc.n_steps
+    layout = StateLayout(N, m, sc.n_obstacle_slots)
+    arrays = obs_mod.stack(sc.obstacles, m)
+    t = np.arange(S + 1) * sc.dt
+    p_d, v_d, a_ref = sc.desired(t)
+    obs_p, obs_v, present = obs_mod.at_time(arrays, t)
+    p = np.zeros((S + 1, N, m))
+    v = np.zeros((S + 1, N, m))
+    p[0], v[0] = sc.initial_state(rng)
+    u = np.zeros((S, N, m))
+    u_nash = np.zeros((S, N, m))
+    active = np.zeros((S, N), bool)
+    sat = np.zeros((S, N), bool)
+    if hasattr(policy, "reset"):
+        policy.reset()
+    radius = np.broadcast_to(arrays["radius"], present.shape)
+    for k in range(S):
+        state = layout.pack(p[k:k + 1], v[k:k + 1], p_d[k:k + 1], v_d[k:k + 1], a_ref[k:k + 1],
+                            obs_p[k:k + 1], obs_v[k:k + 1], radius[k:k + 1], present[k:k + 1],
+                            t[k:k + 1])
+        if hasattr(policy, "act"):
+            out = policy.act(state)
+            uk, u_nash[k], active[k], sat[k] = out.u[0], out.u_nash[0], out.nsb_active[0], out.saturated[0]
+        else:
+            raw = np.asarray(policy(state), dtype=float)
+            if raw.size != N * m:
+                raise ShapeError(f"the policy must return {N * m} accelerations, shaped "
+                                 f"(1, {N}, {m}); got shape {raw.shape}")
+            uk = raw.reshape(N, m)
+            u_nash[k] = uk
+        if not np.all(np.isfinite(uk)):
+            raise InvalidArgumentError(f"the policy returned a non-finite action at step {k}")
+        u[k] = uk
+        p[k + 1], v[k + 1] = step(p[k], v[k], uk, sc.dt)
+    metrics = compute_metrics(t=t, p=p, u=u, p_ref_leader=p_d[:, f.leader], formation=f,
+                              vehicle_radius=sc.vehicle_radius, obs_p=obs_p, obs_r=arrays["radius"],
+                              obs_present=present, nsb_active=active, saturated=sat, dt=sc.dt)
+    return SimulationResult(sc, t, p, v, p_d, v_d, u, u_nash, active, sat, obs_p, present,
+                            arrays["radius"], metrics)
+

@@ -1,0 +1,107 @@
+"""The documented global state vector: everything the reference controller needs.
+
+Layout of one state vector (float64), for N vehicles in R^m and K obstacle slots:
+
+============  =========  ===========================================================
+entries       size       meaning
+============  =========  ===========================================================
+``z``         2 N m      team state ``[p_0, v_0, p_1, v_1, ...]`` [m, m/s]
+``z_d``       2 N m      desired state, same order: slot ``p_ref + offset_i``, ``v_ref``
+``a_ref``     m          reference acceleration, fed forward [m/s^2]
+``obstacles`` K (2m+2)   per obstacle: position (m), velocity (m), radius, present (0/1)
+``t``         1          time [s]
+============  =========  ===========================================================
+
+An absent obstacle (not yet appeared) has ``present = 0``; its other entries are still
+filled in. Batches stack states along a leading axis: ``(B, state_dim)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InvalidArgumentError, ShapeError
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Index arithmetic for the global state of ``n`` vehicles, ``m`` axes, ``k`` obstacles."""
+
+    n: int
+    m: int
+    k: int
+
+    @property
+    def dim(self) -> int:
+        """Length of one state vector."""
+        return 4 * self.n * self.m + self.m + self.k * (2 * self.m + 2) + 1
+
+    def names(self) -> list[str]:
+        """A name for every entry, e.g. ``"z.v_3.y"`` or ``"obstacle_1.radius"``."""
+        ax = "xyz"[: self.m] if self.m > 1 else "x"
+        out = []
+        for part in ("z", "z_d"):
+            for i in range(self.n):
+                out += [f"{part}.p_{i}.{a}" for a in ax] + [f"{part}.v_{i}.{a}" for a in ax]
+        out += [f"a_ref.{a}" for a in ax]
+        for j in range(self.k):
+            out += [f"obstacle_{j}.p.{a}" for a in ax] + [f"obstacle_{j}.v.{a}" for a in ax]
+            out += [f"obstacle_{j}.radius", f"obstacle_{j}.present"]
+        return out + ["t"]
+
+    def pack(self, p, v, p_d, v_d, a_ref, obs_p, obs_v, obs_r, obs_present, t) -> np.ndarray:
+        """Build states (B, dim) from arrays with a leading batch axis.
+
+        ``p, v, p_d, v_d``: (B, N, m); ``a_ref``: (B, m); ``obs_p, obs_v``: (B, K, m);
+        ``obs_r, obs_present``: (B, K); ``t``: (B,).
+        """
+        B = np.shape(p)[0]
+        z = np.stack([p, v], axis=2).reshape(B, -1)
+        zd = np.stack([p_d, v_d], axis=2).reshape(B, -1)
+        ob = np.concatenate([obs_p, obs_v, np.asarray(obs_r)[..., None],
+                             np.asarray(obs_present, dtype=float)[..., None]], axis=2)
+        return np.concatenate([z, zd, a_ref, ob.reshape(B, -1), np.reshape(t, (B, 1))], axis=1)
+
+    def unpack(self, state) -> dict[str, np.ndarray]:
+        """Split validated states (B, dim) into named arrays (views where possible)."""
+        n, m, k = self.n, self.m, self.k
+        B = state.shape[0]
+        zs = 2 * n * m
+        z = state[:, :zs].reshape(B, n, 2, m)
+        zd = state[:, zs:2 * zs].reshape(B, n, 2, m)
+        a_ref = state[:, 2 * zs:2 * zs + m]
+        ob = state[:, 2 * zs + m:-1].reshape(B, k, 2 * m + 2)
+        return {
+            "p": z[:, :, 0], "v": z[:, :, 1], "p_d": zd[:, :, 0], "v_d": zd[:, :, 1],
+            "e": (z - zd), "a_ref": a_ref,
+            "obs_p": ob[:, :, :m], "obs_v": ob[:, :, m:2 * m], "obs_r": ob[:, :, 2 * m],
+            "obs_present": ob[:, :, 2 * m + 1] > 0.5, "t": state[:, -1],
+        }
+
+    def validate(self, state) -> tuple[np.ndarray, bool]:
+        """Return ``(states (B, dim), was_batched)``; raise on a wrong shape or non-finite entry."""
+        try:
+            arr = np.asarray(state, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(f"state must be an array of real numbers, got {type(state).__name__}") from None
+        batched = arr.ndim == 2
+        if arr.ndim not in (1, 2) or arr.shape[-1] != self.dim:
+            raise ShapeError(
+                f"state must have shape ({self.dim},) or (B, {self.dim}) for N={self.n}, "
+                f"m={self.m}, K={self.k}; got {arr.shape}"
+            )
+        arr = arr.reshape(-1, self.dim)
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            b, i = np.argwhere(bad)[0]
+            raise InvalidArgumentError(
+                f"state contains {arr[b, i]} at entry {i} ({self.names()[i]})"
+                + (f" of batch row {b}" if batched else "")
+                + "; every entry must be finite"
+            )
+        ob = arr[:, 4 * self.n * self.m + self.m:-1].reshape(arr.shape[0], self.k, 2 * self.m + 2)
+        if self.k and np.any(ob[:, :, 2 * self.m] <= 0):
+            raise InvalidArgumentError("state has an obstacle radius <= 0; radii must be > 0")
+        return arr, batched
