@@ -6,8 +6,14 @@
 >>> result = formation_env.simulate(sc, policy, seed=0)
 """
 
-from .errors import (DisconnectedGraphError, FormationEnvError, InvalidArgumentError,
-                     NoEquilibriumError, ShapeError, UnknownScenarioError)
+from .errors import (
+                     DisconnectedGraphError,
+                     FormationEnvError,
+                     InvalidArgumentError,
+                     NoEquilibriumError,
+                     ShapeError,
+                     UnknownScenarioError,
+)
 from .formation import Formation, grid, line, triangle, wedge
 from .game import FormationGame, GameSolution
 from .metrics import compute_metrics

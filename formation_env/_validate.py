@@ -31,7 +31,7 @@ def finite_array(name: str, value, *, shape: tuple | None = None, ndim: int | No
     if ndim is not None and arr.ndim != ndim:
         raise ShapeError(f"{name} must have {ndim} dimension(s), got shape {arr.shape}")
     if shape is not None:
-        if arr.ndim != len(shape) or any(s not in (-1, a) for s, a in zip(shape, arr.shape)):
+        if arr.ndim != len(shape) or any(s not in (-1, a) for s, a in zip(shape, arr.shape, strict=True)):
             want = "(" + ", ".join("any" if s == -1 else str(s) for s in shape) + ")"
             raise ShapeError(f"{name} must have shape {want}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):

@@ -199,8 +199,9 @@ def triangle(rows: int = 4, spacing: float = 1.0, *, m: int = 2) -> Formation:
     """Triangle with the leader at the apex, heading +x (thesis Fig. 7.1 for rows=4).
 
     Row r (0 = apex) holds r + 1 vehicles, numbered row by row, in increasing y within a
-    row; rows are ``spacing * sqrt(3) / 2`` apart, so every lattice link is ``spacing`` long. Each vehicle is linked to its lattice neighbours: the next one in its row
-    and the two below it. ``rows=4`` gives the thesis's 10 vehicles and 18 edges; the
+    row; rows are ``spacing * sqrt(3) / 2`` apart, so every lattice link is ``spacing`` long.
+    Each vehicle is linked to its lattice neighbours: the next one in its row and the two
+    below it. ``rows=4`` gives the thesis's 10 vehicles and 18 edges; the
     thesis's edge weights (its Fig. 7.1) are not in the text, so all weights are 1.
     """
     if isinstance(rows, bool) or not isinstance(rows, int) or rows < 1:

@@ -147,7 +147,8 @@ class NashNSBBCPolicy:
         if adv.any():
             dt = np.where(adv, t - np.where(np.isfinite(new["t"]), new["t"], t), 0.0)[:, None]
             dp, dv = zoh_step(new["dp"], new["dv"], new["da"], dt)
-            new["dp"], new["dv"] = np.where(adv[:, None], dp, new["dp"]), np.where(adv[:, None], dv, new["dv"])
+            new["dp"] = np.where(adv[:, None], dp, new["dp"])
+            new["dv"] = np.where(adv[:, None], dv, new["dv"])
         for key in ("active", "side", "ref_active", "ref_side"):
             new[key + "_in"] = np.where(_col(adv, new[key + "_in"]), new[key + "_out"], new[key + "_in"])
         new["t"] = t.copy()

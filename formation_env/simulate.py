@@ -25,6 +25,7 @@ class SimulationResult:
     nsb_active, saturated : (S, N) bool
     obs_p : (S+1, K, m); obs_present : (S+1, K) bool; obs_r : (K,)
     metrics : dict of float (see :mod:`formation_env.metrics`)
+    avoid : str (the policy's ``avoid`` attribute, or "" if it has none)
     """
 
     scenario: Scenario
@@ -41,6 +42,7 @@ class SimulationResult:
     obs_present: np.ndarray
     obs_r: np.ndarray
     metrics: dict
+    avoid: str = ""
 
 
 def simulate(scenario: Scenario, policy, seed: int | None = 0) -> SimulationResult:
@@ -103,5 +105,5 @@ def simulate(scenario: Scenario, policy, seed: int | None = 0) -> SimulationResu
                               vehicle_radius=sc.vehicle_radius, obs_p=obs_p, obs_r=arrays["radius"],
                               obs_present=present, nsb_active=active, saturated=sat, dt=sc.dt)
     return SimulationResult(sc, t, p, v, p_d, v_d, u, u_nash, active, sat, obs_p, present,
-                            arrays["radius"], metrics)
+                            arrays["radius"], metrics, str(getattr(policy, "avoid", "")))
 

@@ -1,0 +1,1 @@
+"""Baseline controllers (see the issue tracker: baselines and evaluation suite)."""

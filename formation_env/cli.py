@@ -1,0 +1,106 @@
+"""The ``formation-env`` command: list the scenarios, run one with the reference controller.
+
+``formation-env list``
+``formation-env run <ID> [--avoid all|leader|none] [--seed S] [--out DIR] [--gif]``
+prints the metrics as a table and writes the thesis's figures for the run as PNG.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from .errors import FormationEnvError
+from .metrics import METRIC_UNITS
+from .policy import AVOID_MODES, NashNSBBCPolicy
+from .scenarios import get_scenario, list_scenarios
+from .simulate import simulate
+
+
+def _fmt(x) -> str:
+    if isinstance(x, int):
+        return str(x)
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:.3f}"
+
+
+def metrics_table(rows: dict[str, dict]) -> str:
+    """Markdown table: one column per run, one row per metric."""
+    names = list(rows)
+    lines = ["| metric | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
+    for key, unit in METRIC_UNITS.items():
+        label = f"{key} [{unit}]" if unit else key
+        lines.append(f"| {label} | " + " | ".join(_fmt(rows[n][key]) for n in names) + " |")
+    return "\n".join(lines)
+
+
+def _cmd_list(_args) -> int:
+    width = max(map(len, list_scenarios()))
+    for sid in list_scenarios():
+        sc = get_scenario(sid)
+        figs = f"thesis Figs. {sc.thesis_figures}" if sc.thesis_figures != "-" else "not in the thesis"
+        print(f"{sid:<{width}}  avoid={sc.avoid:<6}  {figs:<24}  {sc.description}")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from . import plotting  # lazy: matplotlib only when figures are drawn
+
+    sc = get_scenario(args.id)
+    policy = NashNSBBCPolicy(sc, avoid=args.avoid)
+    res = simulate(sc, policy, seed=args.seed)
+    label = f"{args.id} (avoid={policy.avoid}, seed={args.seed})"
+    print(metrics_table({label: res.metrics}))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f"{args.id}_{policy.avoid}"
+    written = []
+    for name, draw in (("phase_plane", plotting.phase_plane),
+                       ("position_errors", plotting.position_errors),
+                       ("leader_controls", plotting.leader_controls)):
+        path = out / f"{stem}_{name}.png"
+        draw(res, path)
+        written.append(path)
+    (out / f"{stem}_metrics.json").write_text(json.dumps(
+        {"id": args.id, "avoid": policy.avoid, "seed": args.seed,
+         "metrics": {k: (v if math.isfinite(v) else str(v)) for k, v in res.metrics.items()}},
+        indent=2) + "\n")
+    written.append(out / f"{stem}_metrics.json")
+    if args.gif:
+        written.append(plotting.animate(res, out / f"{stem}.gif", progress=sys.stderr.isatty()
+                                        or args.progress))
+    print("\nwrote:\n" + "\n".join(f"  {p}" for p in written))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="formation-env", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    sub.add_parser("list", help="list the registered scenarios").set_defaults(func=_cmd_list)
+    run = sub.add_parser("run", help="run a scenario with the reference controller")
+    run.add_argument("id", help="scenario ID, e.g. Formation-MovingObstacle-v0")
+    run.add_argument("--avoid", choices=AVOID_MODES, default=None,
+                     help="who avoids obstacles (default: the scenario's)")
+    run.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    run.add_argument("--out", default="out", help="folder for figures and metrics (default out/)")
+    run.add_argument("--gif", action="store_true", help="also write an animation of the run")
+    run.add_argument("--progress", action="store_true", help="show a progress bar even off a terminal")
+    run.set_defaults(func=_cmd_run)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except FormationEnvError as exc:
+        print(f"formation-env: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
