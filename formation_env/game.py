@@ -237,19 +237,27 @@ class FormationGame:
                 np.stack([np.kron(x, Im) for x in G]), np.stack([np.kron(x, Im) for x in Hf]))
 
     # solver -----------------------------------------------------------------
-    def _rhs(self, H: np.ndarray, E: np.ndarray | None = None):
+    @functools.cached_property
+    def _axis(self) -> tuple[np.ndarray, ...]:
+        return self.axis_matrices()
+
+    def riccati_rhs(self, H: np.ndarray, E: np.ndarray | None = None):
         """Structured eq. 22 on the per-axis state (exploits A's and S_j's sparsity).
 
         ``H A`` moves position columns to velocity columns, ``A^T H`` likewise for rows,
-        and ``sum_j S_j H_j`` only gathers the velocity row of each ``H_j``.
+        and ``sum_j S_j H_j`` only gathers the velocity row of each ``H_j``: a right-hand
+        side costs ``N * 2N * N * 2N`` multiply-adds against ``3 N (2N)^3`` for the dense
+        products of :func:`riccati_rhs_dense`. With ``E`` given, also returns ``dE/ds`` of the transition
+        matrix whose value at s = T is F(T).
         """
-        G = self._G
+        G = self._axis[3]
+        rinv = 1.0 / np.array(self.control_weight)
         HA = np.zeros_like(H)
         HA[:, :, 1::2] = H[:, :, 0::2]
         AtH = np.zeros_like(H)
         AtH[:, 1::2, :] = H[:, 0::2, :]
         idx = np.arange(H.shape[0])
-        Pv = H[idx, 2 * idx + 1, :] * self._rinv[:, None]  # (N, n): non-zero rows of P
+        Pv = H[idx, 2 * idx + 1, :] * rinv[:, None]  # (N, n): non-zero rows of P
         dH = -HA - AtH - G + H[:, :, 1::2] @ Pv
         if E is None:
             return dH
@@ -275,13 +283,10 @@ class FormationGame:
                 self.control_weight)
 
     def _solve_uncached(self) -> GameSolution:
-        _, _, _, G, Hf = self.axis_matrices()
-        self._G = G
-        self._rinv = 1.0 / np.array(self.control_weight)
-        n = Hf.shape[1]
-        H0, F, _ = integrate_riccati(self._rhs, Hf, self.horizon, extra0=np.eye(n))
+        Hf = self._axis[4]
+        H0, F, _ = integrate_riccati(self.riccati_rhs, Hf, self.horizon, extra0=np.eye(Hf.shape[1]))
         N = self.n_players
-        gain = H0[np.arange(N), 2 * np.arange(N) + 1, :] * self._rinv[:, None]
+        gain = H0[np.arange(N), 2 * np.arange(N) + 1, :] / np.array(self.control_weight)[:, None]
         return GameSolution(H0=H0, gain_axis=gain, cond_F=float(np.linalg.cond(F)))
 
     def closed_form(self) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,206 @@
+"""The formation game against closed forms, an independent dense route and its defining property."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from formation_env import Formation, FormationGame, NoEquilibriumError, line, triangle
+from formation_env.game import (closed_form_solution, integrate_riccati, open_loop_equilibrium,
+                                riccati_rhs_dense)
+
+
+def lone_vehicle(m=2):
+    return Formation(np.zeros((1, m)), ())
+
+
+def test_lone_vehicle_is_finite_horizon_lqr_and_tends_to_care():
+    # one vehicle with its tracking term: -dH/dt = HA + A^T H + Q - H B R^-1 B^T H
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    Q = 5.0 * np.eye(2)
+    P = scipy.linalg.solve_continuous_are(A, B, Q, np.eye(1))
+    K_care = (B.T @ P)[0]
+    errs = []
+    for T in (2.0, 5.0, 10.0, 20.0):
+        game = FormationGame(lone_vehicle(), T)
+        sol = game.solve()
+        H0_closed, _ = game.closed_form()
+        np.testing.assert_allclose(sol.H0, H0_closed, rtol=1e-8, atol=1e-9)
+        errs.append(np.abs(sol.gain_axis[0] - K_care).max())
+    assert all(b < a for a, b in zip(errs, errs[1:], strict=False))  # approaches monotonically
+    assert errs[-1] < 1e-6
+    assert errs[0] > 1e-3  # and short horizons really differ (the check can fail)
+
+
+def test_structured_rhs_equals_dense_rhs():
+    game = FormationGame(triangle(3), 10.0)
+    A, _, S, G, _ = game.axis_matrices()
+    H = np.random.default_rng(0).normal(size=G.shape)
+    np.testing.assert_allclose(game.riccati_rhs(H), riccati_rhs_dense(H, A, S, G), atol=1e-12)
+
+
+def test_riccati_residual_along_the_solution():
+    game = FormationGame(line(4), 4.0)
+    A, _, S, G, Hf = game.axis_matrices()
+    _, _, sol = integrate_riccati(lambda H: riccati_rhs_dense(H, A, S, G), Hf, 4.0, dense_output=True)
+    h = 1e-4
+    for s in (0.5, 1.7, 3.2):
+        H = sol.sol(s).reshape(Hf.shape)
+        dH_ds = (sol.sol(s + h) - sol.sol(s - h)).reshape(Hf.shape) / (2 * h)
+        # s = T - t, so dH/ds = -dH/dt = -(eq. 22)
+        resid = dH_ds + riccati_rhs_dense(H, A, S, G)
+        assert np.abs(resid).max() < 1e-6 * np.abs(dH_ds).max()
+
+
+@pytest.mark.parametrize("formation,T,tol", [(line(4), 3.0, 1e-9), (triangle(4), 10.0, 1e-6)])
+def test_closed_form_agrees_with_riccati_integration(formation, T, tol):
+    game = FormationGame(formation, T)
+    sol = game.solve()
+    H0c, F = game.closed_form()
+    scale = np.abs(sol.H0).max()
+    assert np.abs(H0c - sol.H0).max() < tol * scale
+    # cond(F(T)) from the transition matrix integrated with the Riccati equations agrees
+    assert sol.cond_F == pytest.approx(np.linalg.cond(F), rel=1e-3)
+
+
+def test_axes_decouple_full_dense_problem_equals_kron_of_per_axis():
+    game = FormationGame(line(3), 3.0)
+    A, Bf, S, G, Hf = game.full_matrices()
+    H0_full, _, _ = integrate_riccati(lambda H: riccati_rhs_dense(H, A, S, G), Hf, 3.0)
+    H0_axis = game.solve().H0
+    np.testing.assert_allclose(H0_full, np.stack([np.kron(h, np.eye(2)) for h in H0_axis]), atol=1e-9)
+    # and the gain is R_ii^-1 B_i^T H_i(0), stacked
+    K = np.vstack([Bf[i].T @ H0_full[i] for i in range(3)])
+    np.testing.assert_allclose(game.gain(), K, atol=1e-9)
+
+
+def test_thesis_triangle_gain_properties():
+    game = FormationGame(triangle(4), 10.0)
+    sol = game.solve()
+    assert game.gain().shape == (20, 40)
+    st = game.stability(0.1)
+    assert st["continuous_stable"] and st["sampled_stable"]
+    assert 1e9 < sol.cond_F < 1e11  # about 1e10 at T = 10 s (design notes)
+    nn = game.non_neighbour_gain()
+    # the law is NOT distributed: non-neighbour gains are small but clearly non-zero
+    assert 0.05 < nn["max_non_neighbour_entry"] < 0.2
+    assert 3.0 < nn["max_entry"] < 4.0
+    assert nn["max_share"] > 1e-4
+    # ... while the thesis's true claim holds: block rows of H_i of non-neighbours vanish
+    f = game.formation
+    for i in range(f.n_vehicles):
+        local = set(f.neighbours(i)) | {i}
+        for j in set(range(f.n_vehicles)) - local:
+            assert np.abs(sol.H0[i, 2 * j:2 * j + 2, :]).max() < 1e-12
+
+
+def test_solution_is_cached_and_read_only():
+    g1, g2 = FormationGame(triangle(4), 10.0), FormationGame(triangle(4), 10.0)
+    assert g1.solve() is g2.solve()
+    with pytest.raises(ValueError):
+        g1.solve().gain_axis[0, 0] = 1.0
+
+
+def test_long_horizons_work_despite_huge_condition_number():
+    sol = FormationGame(triangle(4), 40.0).solve()
+    assert sol.cond_F > 1e15
+    assert np.all(np.isfinite(sol.gain_axis))
+    # the gain has converged: T = 40 and T = 20 agree
+    np.testing.assert_allclose(sol.gain_axis, FormationGame(triangle(4), 20.0).solve().gain_axis, atol=1e-5)
+
+
+def test_finite_escape_is_refused_and_matches_singular_F():
+    # scalar game with an indefinite weight: H(t) = -tan(T - t) escapes at T - t = pi/2
+    A, S, G, Hf = np.zeros((1, 1)), np.ones((1, 1, 1)), -np.ones((1, 1, 1)), np.zeros((1, 1, 1))
+    rhs = lambda H: riccati_rhs_dense(H, A, S, G)  # noqa: E731
+    H0, _, _ = integrate_riccati(rhs, Hf, 1.0)
+    assert H0[0, 0, 0] == pytest.approx(-math.tan(1.0), rel=1e-8)
+    _, F = closed_form_solution(A, S, G, Hf, 1.0)
+    assert F[0, 0] == pytest.approx(math.cos(1.0))  # F(T) = cos T: singular at pi/2
+    with pytest.raises(NoEquilibriumError, match="escapes in finite time"):
+        integrate_riccati(rhs, Hf, 2.0)
+
+
+# ------------------------------------------------------------------ Nash property
+def _discrete_costs(game, T, M, profile):
+    """Each player's cost and best response on a grid of M piecewise-constant inputs.
+
+    ``profile`` is (N, M): every player's input on each interval (one axis). Returns
+    (J(profile) per player, J(best response to the others) per player).
+    """
+    A, B, S, G, Hf = game.axis_matrices()
+    N, n = B.shape
+    h = T / M
+    big = np.zeros((n + N, n + N))
+    big[:n, :n], big[:n, n:] = A, B.T
+    E = scipy.linalg.expm(big * h)
+    Phi, Gam = E[:n, :n], E[:n, n:]                     # exact ZOH, per-player input columns
+    e0 = np.zeros(n)
+    e0[0::2] = np.linspace(1.0, -0.5, N)                 # position errors
+    e0[1::2] = 0.3
+    # e_k = Phi^k e0 + sum_l Phi^(k-1-l) Gam u_l
+    powers = [np.eye(n)]
+    for _ in range(M):
+        powers.append(Phi @ powers[-1])
+    free = np.stack([powers[k] @ e0 for k in range(M + 1)])
+    L = np.zeros((M + 1, n, N, M))
+    for k in range(1, M + 1):
+        for l in range(k):
+            L[k, :, :, l] = powers[k - 1 - l] @ Gam
+    w = np.full(M + 1, h)
+    w[0] = w[-1] = h / 2
+    r = np.array(game.control_weight)
+    J, J_br = np.zeros(N), np.zeros(N)
+    for i in range(N):
+        Q = [w[k] * G[i] + (Hf[i] if k == M else 0) for k in range(M + 1)]
+        others = free + np.einsum("knjl,jl->kn", np.delete(L, i, axis=2), np.delete(profile, i, axis=0))
+        Li = L[:, :, i, :]                              # (M+1, n, M)
+
+        def cost(U, Q=Q, others=others, Li=Li, i=i):
+            e = others + Li @ U
+            return sum(e[k] @ Q[k] @ e[k] for k in range(M + 1)) + h * r[i] * U @ U
+
+        H_mat = sum(Li[k].T @ Q[k] @ Li[k] for k in range(M + 1)) + h * r[i] * np.eye(M)
+        g = sum(Li[k].T @ Q[k] @ others[k] for k in range(M + 1))
+        J[i], J_br[i] = cost(profile[i]), cost(np.linalg.solve(H_mat, -g))
+    return J, J_br
+
+
+def _equilibrium_profile(game, T, M, H0):
+    A, B, S, G, _ = game.axis_matrices()
+    N, n = B.shape
+    e0 = np.zeros(n)
+    e0[0::2] = np.linspace(1.0, -0.5, N)
+    e0[1::2] = 0.3
+    mids = (np.arange(M) + 0.5) * T / M
+    _, psi = open_loop_equilibrium(A, S, G, H0, e0, mids)
+    return -np.einsum("in,kin->ik", B, psi) / np.array(game.control_weight)[:, None]
+
+
+def test_no_player_gains_by_deviating_alone():
+    T, M = 2.0, 200
+    game = FormationGame(line(3), T)
+    profile = _equilibrium_profile(game, T, M, game.solve().H0)
+    J, J_br = _discrete_costs(game, T, M, profile)
+    assert np.all(J_br <= J + 1e-12)                 # a best response is never worse
+    assert np.all((J - J_br) / J < 1e-6)             # and barely better (grid effects only)
+    # the same check rejects a profile that is not an equilibrium: players solving the game
+    # with the wrong horizon (4 s instead of 2 s)
+    wrong = _equilibrium_profile(game, T, M, FormationGame(line(3), 4.0).solve().H0)
+    Jw, Jw_br = _discrete_costs(game, T, M, wrong)
+    assert np.max((Jw - Jw_br) / Jw) > 1e-2
+
+
+def test_bad_game_arguments():
+    with pytest.raises(TypeError, match="Formation"):
+        FormationGame("triangle", 10.0)
+    with pytest.raises(ValueError, match="horizon"):
+        FormationGame(triangle(2), 0.0)
+    with pytest.raises(ValueError, match="control_weight"):
+        FormationGame(triangle(2), 1.0, control_weight=-1.0)
+    with pytest.raises(ValueError, match="control_weight"):
+        FormationGame(triangle(2), 1.0, control_weight=[1.0, 2.0])
+    with pytest.raises(ValueError, match="leader_weight"):
+        FormationGame(triangle(2), 1.0, leader_weight=float("nan"))
