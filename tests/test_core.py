@@ -7,8 +7,19 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from formation_env import (Circle, DisconnectedGraphError, Formation, Obstacle, StateLayout,
-                           StraightLine, Waypoints, grid, line, triangle, wedge)
+from formation_env import (
+    Circle,
+    DisconnectedGraphError,
+    Formation,
+    Obstacle,
+    StateLayout,
+    StraightLine,
+    Waypoints,
+    grid,
+    line,
+    triangle,
+    wedge,
+)
 from formation_env.dynamics import step, zoh_matrices
 
 

@@ -7,8 +7,12 @@ import pytest
 import scipy.linalg
 
 from formation_env import Formation, FormationGame, NoEquilibriumError, line, triangle
-from formation_env.game import (closed_form_solution, integrate_riccati, open_loop_equilibrium,
-                                riccati_rhs_dense)
+from formation_env.game import (
+    closed_form_solution,
+    integrate_riccati,
+    open_loop_equilibrium,
+    riccati_rhs_dense,
+)
 
 
 def lone_vehicle(m=2):

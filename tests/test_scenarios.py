@@ -1,0 +1,131 @@
+"""The registry, scenario validation, and the thesis's outcomes with the reference controller."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import formation_env as fe
+from formation_env.scenarios import THESIS_SCENARIOS
+
+REQUIRED = ["Formation-StaticObstacle-v0", "Formation-MovingObstacle-v0", "Formation-Free-v0",
+            "Formation-RandomObstacles-v0"]
+
+
+def run(sid, avoid=None, seed=0, **overrides):
+    sc = fe.get_scenario(sid, **overrides)
+    return fe.simulate(sc, fe.NashNSBBCPolicy(sc, avoid=avoid), seed=seed)
+
+
+def test_registry():
+    ids = fe.list_scenarios()
+    assert set(REQUIRED) <= set(ids)
+    assert len(THESIS_SCENARIOS) == 12
+    for sid in ids:
+        sc = fe.get_scenario(sid)
+        assert sc.id == sid and sid.startswith("Formation-") and sid.endswith("-v0")
+        assert sc.dt == 0.1 and sc.horizon == 10.0 and sc.formation.n_vehicles == 10
+
+
+def test_unknown_ids_and_fields():
+    with pytest.raises(fe.UnknownScenarioError, match="Did you mean 'Formation-MovingObstacle-v0'"):
+        fe.get_scenario("Formation-MovingObstacles-v0")
+    with pytest.raises(KeyError):
+        fe.get_scenario("nonsense")
+    with pytest.raises(TypeError, match="unknown scenario field 'horizn'.*Did you mean 'horizon'"):
+        fe.get_scenario("Formation-Free-v0", horizn=5.0)
+
+
+def test_scenarios_are_frozen_and_validated():
+    sc = fe.get_scenario("Formation-Free-v0")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        sc.dt = 0.2
+    for bad, match in [(dict(dt=-0.1), "dt"), (dict(duration=10.05), "whole number"),
+                       (dict(avoid="some"), "avoid"), (dict(u_max=0.0), "u_max"),
+                       (dict(reference=fe.StraightLine((0, 0, 0), (1, 0, 0))), "dimension"),
+                       (dict(obstacles=(fe.Obstacle((0, 0), 1.0), "rock")), "Obstacle"),
+                       (dict(vehicle_radius=float("nan")), "vehicle_radius")]:
+        with pytest.raises((ValueError, TypeError), match=match):
+            fe.get_scenario("Formation-StaticObstacle-v0", **bad)
+    with pytest.raises(ValueError, match="already registered"):
+        fe.register(sc)
+    with pytest.raises(ValueError, match="look like"):
+        fe.register(dataclasses.replace(sc, id="MyScenario"))
+
+
+def test_random_scenario_is_seeded():
+    sc = fe.get_scenario("Formation-RandomObstacles-v0")
+    draw = lambda seed: sc.realize(np.random.default_rng(seed)).obstacles  # noqa: E731
+    a, b, c = draw(1), draw(1), draw(2)
+    assert len(a) == sc.n_obstacle_slots == 4
+    assert all(np.array_equal(x.center, y.center) and x.radius == y.radius for x, y in zip(a, b, strict=True))
+    assert not all(np.array_equal(x.center, y.center) for x, y in zip(a, c, strict=True))
+    kinds = {o.kind for s in range(10) for o in draw(s)}
+    assert kinds == {"static", "moving", "appearing"}
+    r1, r2 = run("Formation-RandomObstacles-v0", seed=5), run("Formation-RandomObstacles-v0", seed=5)
+    np.testing.assert_array_equal(r1.p, r2.p)
+
+
+# ------------------------------------------------------------------ thesis outcomes
+def test_fig_7_2_leader_avoids_with_3r_and_the_triangle_holds():
+    m = run("Formation-StaticObstacleLeader-v0").metrics
+    assert m["vehicles_in_contact"] == 0 and m["min_obstacle_clearance"] > 0
+    assert m["formation_error_peak"] < 0.05        # the whole triangle moves, shape intact
+    assert m["avoidance_share"] > 0
+
+
+def test_fig_7_5_leader_avoids_with_r_and_followers_enter():
+    res = run("Formation-StaticObstacleLeaderTight-v0")
+    assert res.metrics["vehicles_in_contact"] >= 1
+    assert res.metrics["formation_error_peak"] < 0.05   # the shape is kept, into the obstacle
+    # the leader itself stays out: the reference it follows keeps d = r from the centre
+    lead = np.linalg.norm(res.p[:, 0] - res.obs_p[:, 0], axis=-1)
+    assert lead.min() > res.obs_r[0] - 0.1
+
+
+def test_leader_only_avoidance_on_the_command_alone_would_fail():
+    # what the design notes warn of: with no avoidance at all, the team drives into it
+    assert run("Formation-StaticObstacle-v0", avoid="none").metrics["vehicles_in_contact"] >= 1
+
+
+@pytest.mark.parametrize("sid", [s for s in THESIS_SCENARIOS])
+def test_every_vehicle_avoiding_no_contact_and_formation_recovers(sid):
+    res = run(sid, avoid="all")
+    m = res.metrics
+    assert m["obstacle_collisions"] == 0 and m["min_obstacle_clearance"] > 0
+    assert m["vehicle_collisions"] == 0
+    assert m["formation_error_final"] < 0.05 and np.isfinite(m["recovery_time"])
+    assert m["avoidance_share"] > 0
+
+
+def test_fig_7_6_formation_breaks_during_avoidance_then_returns():
+    m = run("Formation-StaticObstacle-v0", avoid="all").metrics
+    assert m["formation_error_peak"] > 0.3 and m["formation_error_final"] < 0.01
+
+
+def test_fig_7_21_small_oncoming_obstacle_no_graze():
+    m = run("Formation-OncomingSmallObstacle-v0").metrics
+    assert m["vehicles_in_contact"] == 0 and m["min_obstacle_clearance"] > 0.2
+    # the thesis's own reading (NSB on the velocity level added to the acceleration, weak
+    # gain, activation at the circle) is not what runs here; with activation at the safety
+    # circle alone the fast small obstacle gets much closer
+    close = run("Formation-OncomingSmallObstacle-v0", nsb=fe.NSBParams(lookahead=0.0)).metrics
+    assert close["min_obstacle_clearance"] < m["min_obstacle_clearance"] - 0.1
+
+
+def test_free_run_converges():
+    m = run("Formation-Free-v0").metrics
+    assert m["formation_error_peak"] > 0.3 and m["formation_error_final"] < 1e-3
+    assert m["avoidance_share"] < 0.05 and m["obstacle_collisions"] == 0
+
+
+def test_simulate_bad_input():
+    sc = fe.get_scenario("Formation-Free-v0")
+    with pytest.raises(TypeError, match="Scenario"):
+        fe.simulate("Formation-Free-v0", fe.NashNSBBCPolicy(sc))
+    with pytest.raises(TypeError, match="seed"):
+        fe.simulate(sc, fe.NashNSBBCPolicy(sc), seed=1.5)
+    with pytest.raises(ValueError, match="accelerations"):
+        fe.simulate(sc, lambda s: np.zeros(3))
+    with pytest.raises(ValueError, match="non-finite"):
+        fe.simulate(sc, lambda s: np.full((1, 10, 2), np.nan))
