@@ -1,8 +1,8 @@
 """The ``formation-env`` command: list the scenarios, run one with the reference controller.
 
-``formation-env list``
-``formation-env run <ID> [--avoid all|leader|none] [--seed S] [--out DIR] [--gif]``
-prints the metrics as a table and writes the thesis's figures for the run as PNG.
+``formation-env list [--ids] [--thesis]``
+``formation-env run <ID> [<ID> ...] [--avoid all|leader|none] [--seed S] [--out DIR] [--gif]``
+prints the metrics as a table and writes the thesis's figures for each run as PNG.
 """
 
 from __future__ import annotations
@@ -29,18 +29,26 @@ def _fmt(x) -> str:
 
 
 def metrics_table(rows: dict[str, dict]) -> str:
-    """Markdown table: one column per run, one row per metric."""
+    """Markdown table of metrics: one column per metric for several runs, one row for one."""
     names = list(rows)
-    lines = ["| metric | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
-    for key, unit in METRIC_UNITS.items():
-        label = f"{key} [{unit}]" if unit else key
-        lines.append(f"| {label} | " + " | ".join(_fmt(rows[n][key]) for n in names) + " |")
+    labels = [f"{k} [{u}]" if u else k for k, u in METRIC_UNITS.items()]
+    if len(names) == 1:
+        lines = ["| metric | " + names[0] + " |", "|---|---:|"]
+        lines += [f"| {lab} | {_fmt(rows[names[0]][k])} |" for lab, k in zip(labels, METRIC_UNITS, strict=True)]
+        return "\n".join(lines)
+    lines = ["| run | " + " | ".join(labels) + " |", "|---|" + "---:|" * len(labels)]
+    for n in names:
+        lines.append(f"| {n} | " + " | ".join(_fmt(rows[n][k]) for k in METRIC_UNITS) + " |")
     return "\n".join(lines)
 
 
-def _cmd_list(_args) -> int:
-    width = max(map(len, list_scenarios()))
-    for sid in list_scenarios():
+def _cmd_list(args) -> int:
+    ids = [s for s in list_scenarios() if not args.thesis or get_scenario(s).thesis_figures != "-"]
+    if args.ids:
+        print("\n".join(ids))
+        return 0
+    width = max(map(len, ids))
+    for sid in ids:
         sc = get_scenario(sid)
         figs = f"thesis Figs. {sc.thesis_figures}" if sc.thesis_figures != "-" else "not in the thesis"
         print(f"{sid:<{width}}  avoid={sc.avoid:<6}  {figs:<24}  {sc.description}")
@@ -50,14 +58,22 @@ def _cmd_list(_args) -> int:
 def _cmd_run(args) -> int:
     from . import plotting  # lazy: matplotlib only when figures are drawn
 
-    sc = get_scenario(args.id)
-    policy = NashNSBBCPolicy(sc, avoid=args.avoid)
-    res = simulate(sc, policy, seed=args.seed)
-    label = f"{args.id} (avoid={policy.avoid}, seed={args.seed})"
-    print(metrics_table({label: res.metrics}))
+    scenarios = [get_scenario(i) for i in args.ids]  # fail on a bad ID before running any
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    stem = f"{args.id}_{policy.avoid}"
+    table, written = {}, []
+    for sc in scenarios:
+        policy = NashNSBBCPolicy(sc, avoid=args.avoid)
+        res = simulate(sc, policy, seed=args.seed)
+        table[f"{sc.id} (avoid={policy.avoid}, seed={args.seed})"] = res.metrics
+        written += _write_outputs(plotting, res, sc.id, policy.avoid, args, out)
+    print(metrics_table(table))
+    print("\nwrote:\n" + "\n".join(f"  {p}" for p in written))
+    return 0
+
+
+def _write_outputs(plotting, res, sid, avoid, args, out: Path) -> list[Path]:
+    stem = f"{sid}_{avoid}"
     written = []
     for name, draw in (("phase_plane", plotting.phase_plane),
                        ("position_errors", plotting.position_errors),
@@ -66,23 +82,25 @@ def _cmd_run(args) -> int:
         draw(res, path)
         written.append(path)
     (out / f"{stem}_metrics.json").write_text(json.dumps(
-        {"id": args.id, "avoid": policy.avoid, "seed": args.seed,
+        {"id": sid, "avoid": avoid, "seed": args.seed,
          "metrics": {k: (v if math.isfinite(v) else str(v)) for k, v in res.metrics.items()}},
         indent=2) + "\n")
     written.append(out / f"{stem}_metrics.json")
     if args.gif:
         written.append(plotting.animate(res, out / f"{stem}.gif", progress=sys.stderr.isatty()
                                         or args.progress))
-    print("\nwrote:\n" + "\n".join(f"  {p}" for p in written))
-    return 0
+    return written
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="formation-env", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
-    sub.add_parser("list", help="list the registered scenarios").set_defaults(func=_cmd_list)
-    run = sub.add_parser("run", help="run a scenario with the reference controller")
-    run.add_argument("id", help="scenario ID, e.g. Formation-MovingObstacle-v0")
+    lst = sub.add_parser("list", help="list the registered scenarios")
+    lst.add_argument("--ids", action="store_true", help="print the IDs only, one a line")
+    lst.add_argument("--thesis", action="store_true", help="only the scenarios of thesis figures")
+    lst.set_defaults(func=_cmd_list)
+    run = sub.add_parser("run", help="run scenarios with the reference controller")
+    run.add_argument("ids", nargs="+", metavar="ID", help="scenario ID(s), e.g. Formation-MovingObstacle-v0")
     run.add_argument("--avoid", choices=AVOID_MODES, default=None,
                      help="who avoids obstacles (default: the scenario's)")
     run.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")

@@ -90,7 +90,8 @@ def phase_plane(res, path=None, *, panels: int | None = None):
     panels = panels or (4 if dynamic else 1)
     cols = 2 if panels > 1 else 1
     rows = int(np.ceil(panels / cols))
-    fig = _figure(figsize=(6.5 * cols, 3.6 * rows), layout="constrained")
+    size = (6.5 * cols, 3.6 * rows) if panels > 1 else (11.0, 3.8)
+    fig = _figure(figsize=size, layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
     steps = _snapshot_steps(res, panels if panels > 1 else 5)
     if panels > 1:  # zoom on the window the snapshots cover

@@ -106,11 +106,10 @@ def test_fig_7_6_formation_breaks_during_avoidance_then_returns():
 def test_fig_7_21_small_oncoming_obstacle_no_graze():
     m = run("Formation-OncomingSmallObstacle-v0").metrics
     assert m["vehicles_in_contact"] == 0 and m["min_obstacle_clearance"] > 0.2
-    # the thesis's own reading (NSB on the velocity level added to the acceleration, weak
-    # gain, activation at the circle) is not what runs here; with activation at the safety
-    # circle alone the fast small obstacle gets much closer
+    # what it took: the look-ahead. Activated only inside the safety circle (the thesis's
+    # rule), the fast small obstacle reaches vehicles, as in the thesis's Fig. 7.21
     close = run("Formation-OncomingSmallObstacle-v0", nsb=fe.NSBParams(lookahead=0.0)).metrics
-    assert close["min_obstacle_clearance"] < m["min_obstacle_clearance"] - 0.1
+    assert close["vehicles_in_contact"] >= 1
 
 
 def test_free_run_converges():
