@@ -25,7 +25,7 @@ def main() -> None:
         times = []
         for _ in range(args.repeat):
             t0 = time.perf_counter()
-            sol = game._solve_uncached()  # bypass the cache on purpose
+            sol = game.solve(use_cache=False)
             times.append(time.perf_counter() - t0)
         print(f"| {rows} | {game.n_players} | {statistics.median(times):.3f} | {min(times):.3f} "
               f"| {sol.cond_F:.2e} |")

@@ -268,15 +268,18 @@ class FormationGame:
         PE[1::2] = Pv @ E
         return dH, -(AE - PE)
 
-    def solve(self) -> GameSolution:
+    def solve(self, *, use_cache: bool = True) -> GameSolution:
         """Integrate the coupled Riccati equations; cached per game parameters.
+
+        ``use_cache=False`` solves again (for timing); the cache is keyed by the formation
+        and the weights, so equal games built separately share one solution.
 
         Raises
         ------
         NoEquilibriumError
             If the solution escapes in finite time inside [0, T].
         """
-        return _solve_cached(self._key())
+        return _solve_cached(self._key()) if use_cache else self._solve_uncached()
 
     def _key(self):
         return (self.formation, self.horizon, self.leader_weight, self.leader_terminal_weight,

@@ -137,7 +137,11 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
     q = p[:, :, None, :] - obs_p[:, None, :, :]                    # (B, N, K, m)
     sigma = np.linalg.norm(q, axis=-1)
     safe = np.maximum(sigma, 1e-12)
-    r_hat = q / safe[..., None]
+    # at the centre itself (a vehicle and itself, when vehicles are obstacles) any unit
+    # direction will do: the pair is absent, but its numbers must stay finite
+    e_x = np.zeros(q.shape[-1])
+    e_x[0] = 1.0
+    r_hat = np.where((sigma > 1e-12)[..., None], q / safe[..., None], e_x)
     qd = v[:, :, None, :] - obs_v[:, None, :, :]
     sigma_d = np.sum(r_hat * qd, axis=-1)
     centripetal = np.maximum(np.sum(qd * qd, axis=-1) - sigma_d ** 2, 0.0) / safe
