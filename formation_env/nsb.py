@@ -17,8 +17,18 @@ projector ``N = I - r r^T``) the command is
         + N u_{nom},
 
 i.e. the radial part is exactly the task, the tangential part is the nominal (Nash)
-command, the secondary task projected onto the null space of the primary one. Several active
-obstacles stack their Jacobians (``J^+`` is the pseudo-inverse).
+command, the secondary task projected onto the null space of the primary one.
+
+**Several active obstacles.** Stacking their Jacobians fixes the acceleration completely
+in the plane, and a vehicle in the wedge between two overlapping safety circles stops
+there for good (a local minimum). Instead, the obstacle whose circle is most violated is
+the primary task (an equality, as above); the vehicle slides round it away from the nearest
+other active obstacle, and the tasks of the other active obstacles and of every other
+"hard" obstacle in reach (the real ones, as against other vehicles: the primary task can
+push a vehicle into one the nominal command left alone) are inequalities
+``r_j^T a >= sigma_dd*_j``, met by sliding further along the primary's tangent; those that
+bind count as active. Only where sliding cannot meet them all are
+all tasks stacked as equalities (``J^+`` the pseudo-inverse).
 
 **When the task is in charge** (a set-based reading of the thesis's switching rule). It is
 active when the obstacle is present, the vehicle is inside the activation circle, and the
@@ -107,7 +117,7 @@ def _tangent(r_hat: np.ndarray, u_nom: np.ndarray) -> np.ndarray:
 
 
 def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_prev, side_prev,
-                params: NSBParams):
+                params: NSBParams, hard=None):
     """NSB acceleration of every vehicle against every obstacle, batched.
 
     Parameters
@@ -124,6 +134,10 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
     active_prev, side_prev : ndarray (B, N, K)
         Which tasks were active the step before, and their chosen side (+1, -1; 0 if none).
     params : NSBParams
+    hard : ndarray (K,) of bool, optional
+        Obstacles whose task is kept as an inequality whenever the vehicle is in reach,
+        even if the nominal command does not conflict with it (real obstacles, as against
+        other vehicles). Default: all of them.
 
     Returns
     -------
@@ -151,8 +165,8 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
     u_b = u_nom[:, :, None, :]
     radial_nom = np.sum(r_hat * u_b, axis=-1)
     reach = d + params.lookahead_s * np.maximum(-sigma_d, 0.0)
-    zone = (sigma < reach) | (active_prev & (sigma < reach * (1.0 + params.hysteresis)))
-    active = present & zone & (radial_nom < required)
+    zone = present & ((sigma < reach) | (active_prev & (sigma < reach * (1.0 + params.hysteresis))))
+    active = zone & (radial_nom < required)
 
     tangent = _tangent(r_hat, u_b)
     tang_nom = np.sum(tangent * u_b, axis=-1)
@@ -167,15 +181,45 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
         return a, active, side
     B, N, K, m = q.shape
     flat = lambda x: x.reshape(B * N, K, *x.shape[3:])[rows]  # noqa: E731
-    act = flat(active)
+    act, near, rh, tg, x = flat(active), flat(zone), flat(r_hat), flat(tangent), flat(required)
+    gap = flat(sigma) - flat(d * np.ones_like(sigma))
+    R = np.arange(rows.size)
+    # primary task: the obstacle whose circle is most violated
+    k1 = np.argmin(np.where(act, gap, np.inf), axis=1)
+    r1, t1, x1 = rh[R, k1], tg[R, k1], x[R, k1]
+    # every other hard obstacle in reach counts: one the nominal did not conflict with can
+    # still be pushed into by the primary task
+    hard = np.ones(K, bool) if hard is None else np.asarray(hard, bool)
+    others = (act | (near & hard)) & (np.arange(K) != k1[:, None])
+    # between two obstacles, slide round the primary away from the nearest other one
+    # (out of the wedge between them: the local minimum of stacked tasks)
+    rivals = act & (np.arange(K) != k1[:, None])
+    j = np.argmin(np.where(rivals, gap, np.inf), axis=1)
+    away = np.sign(np.einsum("rm,rm->r", t1, rh[R, j]))
+    sd = flat(side)
+    s1 = np.where(rivals.any(axis=1) & (away != 0), away, sd[R, k1])
+    sd[R, k1] = s1
+    side.reshape(B * N, K)[rows] = sd
     # deadlock escape: at least min_slide x inward push along the kept side
-    need = params.min_slide * np.maximum(-flat(radial_nom), 0.0)
-    have = flat(side) * flat(tang_nom)
-    boost = np.where(act, np.maximum(need - have, 0.0) * flat(side), 0.0)
-    u = u_nom.reshape(B * N, m)[rows] + np.einsum("rk,rkm->rm", boost, flat(tangent))
-    J = np.where(act[..., None], flat(r_hat), 0.0)                  # (R, K, m)
-    x = np.where(act, flat(required), 0.0)                          # (R, K)
-    Jp = np.linalg.pinv(J)                                          # (R, m, K)
-    out = np.einsum("rmk,rk->rm", Jp, x - np.einsum("rkm,rm->rk", J, u)) + u
+    u = u_nom.reshape(B * N, m)[rows]
+    inward = np.maximum(-np.einsum("rm,rm->r", r1, u), 0.0)
+    boost = np.maximum(params.min_slide * inward - s1 * np.einsum("rm,rm->r", t1, u), 0.0)
+    u = u + (boost * s1)[:, None] * t1
+    out = r1 * x1[:, None] + u - r1 * np.einsum("rm,rm->r", r1, u)[:, None]
+    # the other active tasks as inequalities r_j^T a >= x_j, met by sliding further along t1
+    slack = np.einsum("rkm,rm->rk", rh, out) - x
+    helps = s1[:, None] * np.einsum("rkm,rm->rk", rh, t1)
+    binding = others & (slack < 0)
+    fix = binding & (helps > 1e-6)
+    beta = np.where(fix, -slack / np.where(fix, helps, 1.0), 0.0).max(axis=1)
+    out = out + (beta * s1)[:, None] * t1
+    still = (others & (np.einsum("rkm,rm->rk", rh, out) - x < -1e-9)).any(axis=1)
+    act = act | binding
+    if still.any():  # sliding cannot meet them all: every task as an equality (stacked)
+        J = np.where(act[still][..., None], rh[still], 0.0)
+        xs = np.where(act[still], x[still], 0.0)
+        us = u[still]
+        out[still] = np.einsum("rmk,rk->rm", np.linalg.pinv(J), xs - np.einsum("rkm,rm->rk", J, us)) + us
     a.reshape(B * N, m)[rows] = out
+    active.reshape(B * N, K)[rows] = act
     return a, active, side

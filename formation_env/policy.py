@@ -188,8 +188,9 @@ class NashNSBBCPolicy:
                                    np.broadcast_to(others, (B, N, N))], axis=2)
             dd = np.concatenate([np.broadcast_to(d[:, None, :], (B, N, K)),
                                  np.full((B, N, N), self.scenario.vehicle_safety_distance)], axis=2)
+            hard = np.arange(K + N) < K
             u, act, side = nsb_command(s["p"], s["v"], u_nash, ob_p, ob_v, pres, dd,
-                                       mem["active_in"], mem["side_in"], self.nsb)
+                                       mem["active_in"], mem["side_in"], self.nsb, hard=hard)
             mem["active_out"], mem["side_out"] = act, side
             nsb_active = act.any(axis=2)
         elif self.avoid == "leader":

@@ -31,14 +31,17 @@ class RandomObstacles:
     the straight reference, moving ones at a speed uniform in ``speed`` [m/s] in a random
     direction (placed so they reach that centre when the leader's reference passes it),
     appearing ones showing up when the leader's reference is ``appear_ahead`` [m] before them.
+    Obstacles keep surfaces at least ``gap`` [m] apart at every moment of the episode, so
+    there is always a way between them (a draw that violates it is drawn again).
     """
 
     count: int = 4
     radius: tuple[float, float] = (0.3, 1.0)
-    x: tuple[float, float] = (10.0, 34.0)
+    x: tuple[float, float] = (10.0, 28.0)
     y: tuple[float, float] = (-2.0, 2.0)
     speed: tuple[float, float] = (0.2, 0.8)
     appear_ahead: tuple[float, float] = (5.0, 8.0)
+    gap: float = 1.5
 
     def __post_init__(self) -> None:
         if isinstance(self.count, bool) or not isinstance(self.count, int) or self.count < 1:
@@ -49,25 +52,35 @@ class RandomObstacles:
                 raise InvalidArgumentError(f"{name} must be a finite (low, high) range, got {(lo, hi)}")
         if self.radius[0] <= 0:
             raise InvalidArgumentError(f"radius range must be > 0, got {self.radius}")
+        positive("gap", self.gap, allow_zero=True)
 
-    def draw(self, rng: np.random.Generator, ref_speed: float) -> tuple[Obstacle, ...]:
-        """Draw the obstacles for one episode from ``rng``."""
-        out = []
-        for _ in range(self.count):
-            r = rng.uniform(*self.radius)
-            cx, cy = rng.uniform(*self.x), rng.uniform(*self.y)
-            kind = rng.integers(3)
-            if kind == 0:
-                out.append(Obstacle((cx, cy), r))
-            elif kind == 1:
-                ang, sp = rng.uniform(0, 2 * math.pi), rng.uniform(*self.speed)
-                vel = sp * np.array([math.cos(ang), math.sin(ang)])
-                t_meet = cx / ref_speed
-                out.append(Obstacle(np.array([cx, cy]) - vel * t_meet, r, vel))
-            else:
-                t_app = max((cx - rng.uniform(*self.appear_ahead)) / ref_speed, 0.0)
-                out.append(Obstacle((cx, cy), r, appear_time=t_app))
-        return tuple(out)
+    def draw(self, rng: np.random.Generator, ref_speed: float, duration: float) -> tuple[Obstacle, ...]:
+        """Draw the obstacles for one episode of ``duration`` [s] from ``rng``."""
+        times = np.linspace(0.0, duration, int(duration / 0.25) + 1)
+        out: list[Obstacle] = []
+        for _ in range(1000 * self.count):
+            if len(out) == self.count:
+                return tuple(out)
+            cand = self._one(rng, ref_speed)
+            path = cand.center + np.outer(times, cand.velocity)
+            if all(np.min(np.linalg.norm(path - (o.center + np.outer(times, o.velocity)), axis=1))
+                   >= cand.radius + o.radius + self.gap for o in out):
+                out.append(cand)
+        raise InvalidArgumentError(f"could not place {self.count} obstacles {self.gap} m apart in the "
+                                   f"given ranges; widen x or y, or lower count or gap")
+
+    def _one(self, rng: np.random.Generator, ref_speed: float) -> Obstacle:
+        r = rng.uniform(*self.radius)
+        cx, cy = rng.uniform(*self.x), rng.uniform(*self.y)
+        kind = rng.integers(3)
+        if kind == 0:
+            return Obstacle((cx, cy), r)
+        if kind == 1:
+            ang, sp = rng.uniform(0, 2 * math.pi), rng.uniform(*self.speed)
+            vel = sp * np.array([math.cos(ang), math.sin(ang)])
+            return Obstacle(np.array([cx, cy]) - vel * (cx / ref_speed), r, vel)
+        t_app = max((cx - rng.uniform(*self.appear_ahead)) / ref_speed, 0.0)
+        return Obstacle((cx, cy), r, appear_time=t_app)
 
 
 @dataclass(frozen=True)
@@ -195,8 +208,8 @@ class Scenario:
         if self.random_obstacles is None:
             return self
         speed = float(np.linalg.norm(self.reference(0.0)[1]))
-        return dataclasses.replace(self, obstacles=self.random_obstacles.draw(rng, max(speed, 1e-3)),
-                                   random_obstacles=None)
+        drawn = self.random_obstacles.draw(rng, max(speed, 1e-3), self.duration)
+        return dataclasses.replace(self, obstacles=drawn, random_obstacles=None)
 
     def initial_state(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Initial positions and velocities (N, m): slots at t = 0 plus ``init_noise``."""

@@ -92,18 +92,38 @@ def test_moving_obstacle_keeps_its_distance():
     assert sig.min() > 1.5 - 0.05
 
 
-def test_two_active_obstacles_both_tasks_hold():
+def test_two_active_obstacles_primary_holds_and_secondary_is_met():
     p, v, u = np.array([[[0.0, 0.0]]]), np.array([[[1.0, 0.0]]]), np.array([[[2.0, 0.0]]])
     obs = np.array([[[1.0, 0.8], [1.0, -0.8]]])
     a, act, _ = nsb_command(p, v, u, obs, np.zeros_like(obs), np.ones((1, 2), bool), np.full((1, 2), 1.5),
                             np.zeros((1, 1, 2), bool), np.zeros((1, 1, 2)), P)
     assert act.all()
+    radial = []
     for k in range(2):
         q = p[0, 0] - obs[0, k]
         r = q / np.linalg.norm(q)
         sig, sig_d = np.linalg.norm(q), r @ v[0, 0]
         cent = (v[0, 0] @ v[0, 0] - sig_d ** 2) / sig
-        assert r @ a[0, 0] == pytest.approx(P.k_p * (1.5 - sig) - P.k_d * sig_d - cent)
+        radial.append((r @ a[0, 0], P.k_p * (1.5 - sig) - P.k_d * sig_d - cent))
+    # symmetric: obstacle 0 is primary (argmin), held with equality; obstacle 1 at least met
+    assert radial[0][0] == pytest.approx(radial[0][1])
+    assert radial[1][0] >= radial[1][1] - 1e-9
+
+
+def test_wedge_between_two_obstacles_is_not_a_trap():
+    # two obstacles whose safety circles overlap, the goal straight behind the gap
+    p, v = np.array([[[0.0, 0.0]]]), np.zeros((1, 1, 2))
+    obs = np.array([[[5.0, 0.7], [5.0, -0.7]]])
+    act, side = np.zeros((1, 1, 2), bool), np.zeros((1, 1, 2))
+    dt, least = 0.05, np.inf
+    for _ in range(int(40 / dt)):
+        u = 1.0 * (np.array([10.0, 0.0]) - p) - 2.0 * v
+        a, act, side = nsb_command(p, v, u, obs, np.zeros_like(obs), np.ones((1, 2), bool), np.full((1, 2), 1.2),
+                                   act, side, P)
+        p, v = step(p, v, a, dt)
+        least = min(least, np.linalg.norm(p[0, 0] - obs[0], axis=1).min())
+    assert np.linalg.norm(p[0, 0] - (10, 0)) < 0.1    # went round the pair and reached the goal
+    assert least > 1.2 - 0.05
 
 
 @pytest.mark.parametrize("kw", [dict(k_p=0), dict(k_d=-1), dict(hysteresis=-0.1), dict(lookahead=math.inf)])

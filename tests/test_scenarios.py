@@ -128,3 +128,18 @@ def test_simulate_bad_input():
         fe.simulate(sc, lambda s: np.zeros(3))
     with pytest.raises(ValueError, match="non-finite"):
         fe.simulate(sc, lambda s: np.full((1, 10, 2), np.nan))
+
+
+def test_random_obstacles_keep_their_gap_and_are_avoided():
+    sc = fe.get_scenario("Formation-RandomObstacles-v0")
+    times = np.arange(0, sc.duration, 0.1)
+    for seed in range(10):
+        res = fe.simulate(sc, fe.NashNSBBCPolicy(sc), seed=seed)
+        obs = res.scenario.obstacles
+        for a in range(len(obs)):
+            for b in range(a):
+                path = lambda o: o.center + np.outer(times, o.velocity)  # noqa: E731
+                gap = np.linalg.norm(path(obs[a]) - path(obs[b]), axis=1).min() - obs[a].radius - obs[b].radius
+                assert gap >= sc.random_obstacles.gap - 0.05
+        # seed 6 once had a vehicle pushed into an obstacle by its neighbour's task
+        assert res.metrics["obstacle_collisions"] == 0 and res.metrics["vehicle_collisions"] == 0, seed
