@@ -6,12 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import obstacles as obs_mod
-from .dynamics import step
+from .core import BatchCore
 from .errors import InvalidArgumentError, ShapeError
 from .metrics import compute_metrics
 from .scenarios import Scenario
-from .state import StateLayout
 
 
 @dataclass(frozen=True)
@@ -64,29 +62,30 @@ def simulate(scenario: Scenario, policy, seed: int | None = 0) -> SimulationResu
         raise TypeError(f"policy must be callable, got {type(policy).__name__}")
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
         raise TypeError(f"seed must be an int or None, got {seed!r}")
-    rng = np.random.default_rng(seed)
-    sc = scenario.realize(rng)
+    core = BatchCore(scenario, 1)
+    core.reset(seeds=[seed])
+    sc = core.realized[0]
     f = sc.formation
-    N, m, S = f.n_vehicles, f.dim, sc.n_steps
-    layout = StateLayout(N, m, sc.n_obstacle_slots)
-    arrays = obs_mod.stack(sc.obstacles, m)
+    N, m, S, K = f.n_vehicles, f.dim, core.max_episode_steps, core.K
     t = np.arange(S + 1) * sc.dt
-    p_d, v_d, a_ref = sc.desired(t)
-    obs_p, obs_v, present = obs_mod.at_time(arrays, t)
-    p = np.zeros((S + 1, N, m))
-    v = np.zeros((S + 1, N, m))
-    p[0], v[0] = sc.initial_state(rng)
-    u = np.zeros((S, N, m))
-    u_nash = np.zeros((S, N, m))
-    active = np.zeros((S, N), bool)
-    sat = np.zeros((S, N), bool)
+    p, v = np.zeros((S + 1, N, m)), np.zeros((S + 1, N, m))
+    p_d, v_d = np.zeros((S + 1, N, m)), np.zeros((S + 1, N, m))
+    obs_p, present = np.zeros((S + 1, K, m)), np.zeros((S + 1, K), bool)
+    u, u_nash = np.zeros((S, N, m)), np.zeros((S, N, m))
+    active, sat = np.zeros((S, N), bool), np.zeros((S, N), bool)
     if hasattr(policy, "reset"):
         policy.reset()
-    radius = np.broadcast_to(arrays["radius"], present.shape)
+
+    def record(k):
+        p[k], v[k] = core.p[0], core.v[0]
+        pd, vd, _ = core.desired()
+        p_d[k], v_d[k] = pd[0], vd[0]
+        op, _, pres = core.obstacles()
+        obs_p[k], present[k] = op[0], pres[0]
+
     for k in range(S):
-        state = layout.pack(p[k:k + 1], v[k:k + 1], p_d[k:k + 1], v_d[k:k + 1], a_ref[k:k + 1],
-                            obs_p[k:k + 1], obs_v[k:k + 1], radius[k:k + 1], present[k:k + 1],
-                            t[k:k + 1])
+        record(k)
+        state = core.state()
         if hasattr(policy, "act"):
             out = policy.act(state)
             uk, u_nash[k], active[k], sat[k] = out.u[0], out.u_nash[0], out.nsb_active[0], out.saturated[0]
@@ -100,10 +99,12 @@ def simulate(scenario: Scenario, policy, seed: int | None = 0) -> SimulationResu
         if not np.all(np.isfinite(uk)):
             raise InvalidArgumentError(f"the policy returned a non-finite action at step {k}")
         u[k] = uk
-        p[k + 1], v[k + 1] = step(p[k], v[k], uk, sc.dt)
+        core.step(uk[None])
+    record(S)
+    radius = core.obs_radius[0].copy()
     metrics = compute_metrics(t=t, p=p, u=u, p_ref_leader=p_d[:, f.leader], formation=f,
-                              vehicle_radius=sc.vehicle_radius, obs_p=obs_p, obs_r=arrays["radius"],
+                              vehicle_radius=sc.vehicle_radius, obs_p=obs_p, obs_r=radius,
                               obs_present=present, nsb_active=active, saturated=sat, dt=sc.dt)
     return SimulationResult(sc, t, p, v, p_d, v_d, u, u_nash, active, sat, obs_p, present,
-                            arrays["radius"], metrics, str(getattr(policy, "avoid", "")))
+                            radius, metrics, str(getattr(policy, "avoid", "")))
 

@@ -1,0 +1,180 @@
+"""The batched simulation core behind every front end (simulate, PettingZoo, Gymnasium, vector).
+
+B copies ("rows") of one scenario advance together as arrays; each row has its own random
+generator, created when the row is reset with a seed and kept across later resets, so a row
+seeded with s behaves exactly like a single environment seeded with s.
+
+Array shapes (the contract of :mod:`formation_env.dynamics`): positions and velocities
+``(B, N, m)``, obstacles ``(B, K, m)``, times ``(B,)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .dynamics import step as zoh_step
+from .errors import InvalidArgumentError, ShapeError
+from .game import FormationGame
+from .scenarios import Scenario
+from .state import StateLayout
+
+
+class BatchCore:
+    """B rows of ``scenario``: state, obstacles, running costs and contacts.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    num_envs : int
+        B, the number of rows.
+    max_episode_steps : int, optional
+        Truncation length; the scenario's ``n_steps`` by default.
+    """
+
+    def __init__(self, scenario: Scenario, num_envs: int = 1, *, max_episode_steps: int | None = None) -> None:
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise InvalidArgumentError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        if max_episode_steps is None:
+            max_episode_steps = scenario.n_steps
+        if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
+                or max_episode_steps < 1:
+            raise InvalidArgumentError(f"max_episode_steps must be an int >= 1, got {max_episode_steps!r}")
+        self.scenario = scenario
+        self.B = int(num_envs)
+        self.max_episode_steps = int(max_episode_steps)
+        f = scenario.formation
+        self.N, self.m, self.K = f.n_vehicles, f.dim, scenario.n_obstacle_slots
+        self.layout = StateLayout(self.N, self.m, self.K)
+        B, N, m, K = self.B, self.N, self.m, self.K
+        self.p = np.zeros((B, N, m))
+        self.v = np.zeros((B, N, m))
+        self.steps = np.zeros(B, dtype=np.int64)
+        self.obs_center = np.zeros((B, K, m))
+        self.obs_velocity = np.zeros((B, K, m))
+        self.obs_radius = np.ones((B, K))
+        self.obs_appear = np.zeros((B, K))
+        self.rngs: list[np.random.Generator | None] = [None] * B
+        #: each row's scenario with its random parts drawn (set by reset)
+        self.realized: list[Scenario] = [scenario] * B
+        game = FormationGame(f, scenario.horizon, leader_weight=scenario.leader_weight,
+                             leader_terminal_weight=scenario.leader_terminal_weight,
+                             control_weight=scenario.control_weight)
+        self._G = game.axis_matrices()[3]                      # (N, 2N, 2N) per-axis G_i
+        self._r = np.array(game.control_weight)
+        self._tails = np.array([e[0] for e in f.edges], dtype=int)
+        self._heads = np.array([e[1] for e in f.edges], dtype=int)
+
+    # ------------------------------------------------------------------ episodes
+    def reset(self, rows=None, seeds=None, rngs=None) -> None:
+        """Start new episodes in ``rows`` (all by default).
+
+        ``seeds`` (one per row, or None) create each row's generator anew; a row without a
+        seed keeps its generator (a fresh, unseeded one the first time). ``rngs`` hands in
+        generators directly (the Gymnasium env passes its ``np_random``).
+        """
+        rows = np.arange(self.B) if rows is None else np.atleast_1d(rows)
+        for n, row in enumerate(rows):
+            if rngs is not None:
+                self.rngs[row] = rngs[n]
+            elif seeds is not None and seeds[n] is not None:
+                self.rngs[row] = np.random.default_rng(seeds[n])
+            elif self.rngs[row] is None:
+                self.rngs[row] = np.random.default_rng()
+            rng = self.rngs[row]
+            sc = self.realized[row] = self.scenario.realize(rng)
+            self.p[row], self.v[row] = sc.initial_state(rng)
+            for k, ob in enumerate(sc.obstacles):
+                self.obs_center[row, k] = ob.center
+                self.obs_velocity[row, k] = ob.velocity
+                self.obs_radius[row, k] = ob.radius
+                self.obs_appear[row, k] = ob.appear_time
+            self.steps[row] = 0
+
+    @property
+    def t(self) -> np.ndarray:
+        """Time of every row [s]: ``steps * dt`` (exact multiples, as in :func:`simulate`)."""
+        return self.steps * self.scenario.dt
+
+    def desired(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Desired slots and velocities (B, N, m), reference acceleration (B, m)."""
+        return self.scenario.desired(self.t)
+
+    def obstacles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Obstacle positions, velocities (B, K, m) and presence (B, K) now."""
+        t = self.t
+        pos = self.obs_center + self.obs_velocity * t[:, None, None]
+        return pos, self.obs_velocity, t[:, None] >= self.obs_appear
+
+    def state(self) -> np.ndarray:
+        """The global state of every row, (B, state_dim) float64 (see :mod:`formation_env.state`)."""
+        p_d, v_d, a_ref = self.desired()
+        op, ov, pres = self.obstacles()
+        return self.layout.pack(self.p, self.v, p_d, v_d, a_ref, op, ov, self.obs_radius, pres, self.t)
+
+    def check_action(self, u, name: str = "action") -> np.ndarray:
+        """Validated accelerations (B, N, m) float64: right shape, finite, within ±u_max."""
+        try:
+            arr = np.asarray(u, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(f"{name} must be an array of real numbers, got {type(u).__name__}") from None
+        want = (self.B, self.N, self.m)
+        if arr.shape != want:
+            raise ShapeError(f"{name} must have shape {want}, got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+            raise InvalidArgumentError(f"{name} contains {arr[idx]} at index {idx}; actions must be finite")
+        lim = self.scenario.u_max
+        over = np.abs(arr) > lim * (1 + 1e-6)
+        if over.any():
+            idx = tuple(int(i) for i in np.argwhere(over)[0])
+            raise InvalidArgumentError(f"{name} has {arr[idx]:.6g} at index {idx}, outside the bound "
+                                       f"±u_max = ±{lim:g} m/s^2 of the action space")
+        return arr
+
+    def step(self, u: np.ndarray) -> None:
+        """Advance every row by one step with accelerations ``u`` (B, N, m) (already checked)."""
+        self.p, self.v = zoh_step(self.p, self.v, u, self.scenario.dt)
+        self.steps += 1
+
+    # ------------------------------------------------------------------ costs, contacts
+    def running_costs(self, u: np.ndarray) -> dict[str, np.ndarray]:
+        """Each player's running cost rate now, split in its terms, each (B, N).
+
+        ``formation + tracking = e^T G_i e`` (thesis eq. 14/18 in error coordinates; the
+        tracking term is the leader's ``g |z_leader - z_ref|^2``), ``control = u_i^T R_ii u_i``.
+        """
+        p_d, v_d, _ = self.desired()
+        e = np.stack([self.p - p_d, self.v - v_d], axis=2).reshape(self.B, 2 * self.N, self.m)
+        total = np.einsum("bam,iac,bcm->bi", e, self._G, e)
+        lead = self.scenario.formation.leader
+        tracking = np.zeros_like(total)
+        tracking[:, lead] = self.scenario.leader_weight * np.sum(e[:, 2 * lead:2 * lead + 2] ** 2, axis=(1, 2))
+        return {"formation": total - tracking, "tracking": tracking,
+                "control": self._r * np.sum(u * u, axis=2)}
+
+    def clearances(self) -> tuple[np.ndarray, np.ndarray]:
+        """Smallest clearance of every vehicle to a present obstacle and to another vehicle, (B, N).
+
+        Clearances are surface to surface (vehicles are discs of ``vehicle_radius``); ``inf``
+        where there is nothing to be near. Negative means contact.
+        """
+        rv = self.scenario.vehicle_radius
+        if self.K:
+            op, _, pres = self.obstacles()
+            d = np.linalg.norm(self.p[:, :, None] - op[:, None], axis=-1) - self.obs_radius[:, None] - rv
+            obs = np.where(pres[:, None], d, np.inf).min(axis=2)
+        else:
+            obs = np.full((self.B, self.N), np.inf)
+        if self.N > 1:
+            dv = np.linalg.norm(self.p[:, :, None] - self.p[:, None], axis=-1) - 2 * rv
+            dv[:, np.arange(self.N), np.arange(self.N)] = np.inf
+            veh = dv.min(axis=2)
+        else:
+            veh = np.full((self.B, self.N), np.inf)
+        return obs, veh
+
+    def slot_errors(self) -> np.ndarray:
+        """Distance of every vehicle from its desired slot [m], (B, N)."""
+        return np.linalg.norm(self.p - self.desired()[0], axis=2)
