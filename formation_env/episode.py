@@ -1,0 +1,158 @@
+"""Episodes on the batched core: the step logic every environment front end shares.
+
+One :class:`Episodes` holds B rows of a scenario and computes, in one place and in this
+order, everything a step produces: the running costs of the state the action is taken in,
+the step itself, the contacts of the state reached, rewards, termination, truncation, the
+observations and the reference controller's action for the state reached.
+
+Reward of vehicle i for a step (thesis eq. 14/18, its own running cost, negated)::
+
+    r_i = -dt * (e^T G_i e + u_i^T R_ii u_i) - collision_penalty * [i in contact]
+
+with e = z - z_d the team's error before the step, G_i the player's weight of the game
+(formation edges incident to i, and the leader's tracking term), u_i the applied
+acceleration, and "in contact" meaning, after the step, touching a present obstacle or
+another vehicle. Summed over an episode, -r_i is the Riemann sum of player i's running cost
+J_i plus the penalties, so an RL policy and the Nash controller are scored alike.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validate import positive
+from .core import BatchCore
+from .errors import InvalidArgumentError, reject_unknown
+from .observations import ObservationLayout
+from .policy import AVOID_MODES, NashNSBBCPolicy
+from .scenarios import Scenario, get_scenario
+
+
+@dataclass(frozen=True)
+class EnvOptions:
+    """Options shared by the PettingZoo, Gymnasium and vector environments.
+
+    Parameters
+    ----------
+    terminate_on_collision : bool
+        End the episode (terminated) when a vehicle touches an obstacle or another vehicle.
+    collision_penalty : float
+        Subtracted from a vehicle's reward for every step it ends in contact.
+    k_obstacles : int
+        Obstacle slots in each local observation.
+    sensing_range : float
+        Largest surface distance [m] at which a vehicle sees an obstacle.
+    reference_info : bool
+        Put the reference controller's action in the infos (costs one controller call per
+        step; turn off for speed when nothing reads it).
+    reference_avoid : {"all", "leader", "none"} or None
+        Avoidance mode of that reference controller; the scenario's by default.
+    max_episode_steps : int or None
+        Truncation length; the scenario's by default.
+    """
+
+    terminate_on_collision: bool = False
+    collision_penalty: float = 1.0
+    k_obstacles: int = 3
+    sensing_range: float = 5.0
+    reference_info: bool = True
+    reference_avoid: str | None = None
+    max_episode_steps: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("terminate_on_collision", "reference_info"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        positive("collision_penalty", self.collision_penalty, allow_zero=True)
+        if self.reference_avoid is not None and self.reference_avoid not in AVOID_MODES:
+            raise InvalidArgumentError(f"reference_avoid must be one of {AVOID_MODES} or None, "
+                                       f"got {self.reference_avoid!r}")
+
+
+def make_options(options: dict) -> EnvOptions:
+    """:class:`EnvOptions` from keyword arguments; unknown ones are refused by name."""
+    reject_unknown("environment option", options, [f.name for f in dataclasses.fields(EnvOptions)])
+    return EnvOptions(**options)
+
+
+def resolve_scenario(scenario) -> Scenario:
+    """A Scenario from a registered ID or a Scenario."""
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, str):
+        return get_scenario(scenario)
+    raise TypeError(f"scenario must be a registered ID or a Scenario, got {type(scenario).__name__}")
+
+
+class Episodes:
+    """B rows of episodes of one scenario under the options of :class:`EnvOptions`."""
+
+    def __init__(self, scenario, num_envs: int, options: EnvOptions, *, need_reference: bool = False) -> None:
+        self.scenario = resolve_scenario(scenario)
+        self.options = options
+        self.core = BatchCore(self.scenario, num_envs, max_episode_steps=options.max_episode_steps)
+        self.obs_layout = ObservationLayout(self.scenario.formation, options.k_obstacles, options.sensing_range)
+        self.with_reference = bool(options.reference_info or need_reference)
+        self.reference = NashNSBBCPolicy(self.scenario, avoid=options.reference_avoid) if self.with_reference \
+            else None
+        self.done = np.zeros(num_envs, bool)
+        self.infos: dict[str, np.ndarray] = {}
+
+    # ------------------------------------------------------------------ views
+    def state(self) -> np.ndarray:
+        return self.core.state()
+
+    def local_observations(self) -> np.ndarray:
+        c = self.core
+        p_d, v_d, _ = c.desired()
+        op, ov, pres = c.obstacles()
+        return self.obs_layout.build(c.p, c.v, p_d, v_d, op, ov, c.obs_radius, pres)
+
+    # ------------------------------------------------------------------ transitions
+    def reset(self, rows=None, seeds=None, rngs=None) -> None:
+        self.core.reset(rows, seeds, rngs)
+        rows = np.arange(self.core.B) if rows is None else np.atleast_1d(rows)
+        self.done[rows] = False
+        zero = np.zeros((self.core.B, self.core.N))
+        self._update_infos(rows, {"formation": zero, "tracking": zero, "control": zero})
+
+    def step(self, action, *, residual: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance every row; returns ``(rewards (B, N), terminated (B,), truncated (B,))``."""
+        c, opt = self.core, self.options
+        u = c.check_action(action, "residual action" if residual else "action")
+        if residual:
+            u = np.clip(self.infos["reference_action"] + u, -self.scenario.u_max, self.scenario.u_max)
+        costs = c.running_costs(u)
+        c.step(u)
+        obs_clear, veh_clear = c.clearances()
+        contact = (obs_clear < 0) | (veh_clear < 0)
+        dt = self.scenario.dt
+        rewards = -dt * (costs["formation"] + costs["tracking"] + costs["control"]) \
+            - opt.collision_penalty * contact
+        terminated = contact.any(axis=1) if opt.terminate_on_collision else np.zeros(c.B, bool)
+        truncated = (c.steps >= c.max_episode_steps) & ~terminated
+        self.done = terminated | truncated
+        self._update_infos(np.arange(c.B), {k: dt * x for k, x in costs.items()}, u, obs_clear, veh_clear)
+        return rewards, terminated, truncated
+
+    def _update_infos(self, rows, costs, applied=None, obs_clear=None, veh_clear=None) -> None:
+        c = self.core
+        if obs_clear is None:
+            obs_clear, veh_clear = c.clearances()
+        new = {
+            "cost_formation": costs["formation"], "cost_tracking": costs["tracking"],
+            "cost_control": costs["control"], "obstacle_clearance": obs_clear,
+            "vehicle_clearance": veh_clear, "obstacle_contact": obs_clear < 0,
+            "vehicle_contact": veh_clear < 0, "slot_error": c.slot_errors(),
+            "applied_action": np.zeros((c.B, c.N, c.m)) if applied is None else applied,
+        }
+        if self.with_reference:
+            out = self.reference.act(c.state())
+            new["reference_action"], new["nsb_active"] = out.u, out.nsb_active
+        if not self.infos:
+            self.infos = {k: np.array(v, copy=True) for k, v in new.items()}
+        for k, v in new.items():
+            self.infos[k][rows] = v[rows]

@@ -1,0 +1,116 @@
+"""Local, fixed-size observations of each vehicle (the PettingZoo env's observation).
+
+For vehicle i, with D the largest degree of the formation graph and k obstacle slots, the
+observation (float32) is, in this order:
+
+=================  ==========  ================================================================
+entries            size        meaning
+=================  ==========  ================================================================
+``slot_error``     m           ``p_i - p_d,i``: own position error to its slot [m]
+``velocity``       m           ``v_i`` [m/s]
+``velocity_error`` m           ``v_i - v_ref`` [m/s]
+``neighbours``     D (2m+1)    per neighbour j (graph order, zero-padded): relative formation
+                               error ``(p_j - p_i) - (o_j - o_i)`` [m], relative velocity
+                               ``v_j - v_i`` [m/s], mask (1 = a neighbour)
+``obstacles``      k (2m+2)    the k nearest present obstacles whose surface is within the
+                               sensing range, nearest first (zero-padded): relative position
+                               ``c - p_i`` [m], relative velocity ``v_o - v_i`` [m/s], radius
+                               [m], mask (1 = an obstacle)
+``tracking``       2m          leader only (zeros for the others): ``p_0 - p_ref``, ``v_0 - v_ref``
+``is_leader``      1           1 for the leader, else 0
+=================  ==========  ================================================================
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._validate import positive
+from .errors import InvalidArgumentError
+from .formation import Formation
+
+
+class ObservationLayout:
+    """Builds the local observations of every vehicle of every row.
+
+    Parameters
+    ----------
+    formation : Formation
+    k_obstacles : int
+        Obstacle slots per observation.
+    sensing_range : float
+        Largest surface distance [m] at which an obstacle is seen.
+    """
+
+    def __init__(self, formation: Formation, k_obstacles: int = 3, sensing_range: float = 5.0) -> None:
+        if isinstance(k_obstacles, bool) or not isinstance(k_obstacles, (int, np.integer)) or k_obstacles < 0:
+            raise InvalidArgumentError(f"k_obstacles must be an int >= 0, got {k_obstacles!r}")
+        self.formation = formation
+        self.k = int(k_obstacles)
+        self.sensing_range = positive("sensing_range", sensing_range)
+        N, self.m = formation.n_vehicles, formation.dim
+        nbrs = [formation.neighbours(i) for i in range(N)]
+        self.D = max((len(n) for n in nbrs), default=0)
+        self._nbr = np.zeros((N, self.D), dtype=int)
+        self._nbr_mask = np.zeros((N, self.D), dtype=bool)
+        for i, n in enumerate(nbrs):
+            self._nbr[i, :len(n)] = n
+            self._nbr_mask[i, :len(n)] = True
+        off = formation.offsets
+        self._nbr_offset = np.where(self._nbr_mask[..., None], off[self._nbr] - off[:, None], 0.0)
+
+    @property
+    def dim(self) -> int:
+        """Length of one observation."""
+        m = self.m
+        return 3 * m + self.D * (2 * m + 1) + self.k * (2 * m + 2) + 2 * m + 1
+
+    def names(self) -> list[str]:
+        """A name for every entry, e.g. ``"neighbour_2.rel_velocity.y"``."""
+        ax = "xyz"[: self.m]
+        out = [f"slot_error.{a}" for a in ax] + [f"velocity.{a}" for a in ax]
+        out += [f"velocity_error.{a}" for a in ax]
+        for j in range(self.D):
+            out += [f"neighbour_{j}.rel_error.{a}" for a in ax] + [f"neighbour_{j}.rel_velocity.{a}" for a in ax]
+            out.append(f"neighbour_{j}.mask")
+        for j in range(self.k):
+            out += [f"obstacle_{j}.rel_position.{a}" for a in ax] + [f"obstacle_{j}.rel_velocity.{a}" for a in ax]
+            out += [f"obstacle_{j}.radius", f"obstacle_{j}.mask"]
+        out += [f"tracking.position.{a}" for a in ax] + [f"tracking.velocity.{a}" for a in ax]
+        return out + ["is_leader"]
+
+    def build(self, p, v, p_d, v_d, obs_p, obs_v, obs_r, obs_present) -> np.ndarray:
+        """Observations (B, N, dim) float32 from the arrays of :class:`~formation_env.core.BatchCore`."""
+        B, N, m = p.shape
+        parts = [p - p_d, v, v - v_d]
+        if self.D:
+            rel = (p[:, self._nbr] - p[:, :, None]) - self._nbr_offset
+            rel_v = v[:, self._nbr] - v[:, :, None]
+            mask = np.broadcast_to(self._nbr_mask, (B, N, self.D))[..., None]
+            nb = np.concatenate([rel, rel_v, np.ones((B, N, self.D, 1))], axis=3) * mask
+            parts.append(nb.reshape(B, N, -1))
+        if self.k:
+            K = obs_p.shape[1]
+            rel_o = obs_p[:, None] - p[:, :, None]                              # (B, N, K, m)
+            surface = np.linalg.norm(rel_o, axis=-1) - obs_r[:, None]
+            seen = obs_present[:, None] & (surface <= self.sensing_range)
+            key = np.where(seen, surface, np.inf)
+            order = np.argsort(key, axis=2, kind="stable")[:, :, : self.k]     # nearest first
+            kk = min(self.k, K)
+            ob = np.zeros((B, N, self.k, 2 * m + 2))
+            if kk:
+                idx = order[:, :, :kk]
+                take = lambda x: np.take_along_axis(x, idx[..., None], axis=2)  # noqa: E731
+                vis = np.take_along_axis(seen, idx, axis=2)[..., None]
+                rel_v = obs_v[:, None] - v[:, :, None]
+                radius = np.broadcast_to(obs_r[:, None, :, None], (B, N, K, 1))
+                ob[:, :, :kk] = np.concatenate([take(rel_o), take(rel_v), take(radius),
+                                                np.ones((B, N, kk, 1))], axis=3) * vis
+            parts.append(ob.reshape(B, N, -1))
+        lead = self.formation.leader
+        track = np.zeros((B, N, 2 * m))
+        track[:, lead] = np.concatenate([p[:, lead] - p_d[:, lead], v[:, lead] - v_d[:, lead]], axis=1)
+        is_leader = np.zeros((B, N, 1))
+        is_leader[:, lead] = 1.0
+        parts += [track, is_leader]
+        return np.concatenate(parts, axis=2).astype(np.float32)

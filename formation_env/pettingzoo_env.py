@@ -1,0 +1,125 @@
+"""The PettingZoo ``ParallelEnv`` of every scenario: one agent per vehicle.
+
+>>> env = formation_env.parallel_env("Formation-MovingObstacle-v0")
+>>> obs, infos = env.reset(seed=0)
+>>> actions = {a: env.action_space(a).sample() for a in env.agents}
+>>> obs, rewards, terminations, truncations, infos = env.step(actions)
+
+Agents ``vehicle_0 ... vehicle_{N-1}``; ``vehicle_0`` is the leader (the formation's
+leader index). Spaces, reward and episode end: see ``docs/envs/`` and
+:mod:`formation_env.episode`, :mod:`formation_env.observations`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from .episode import Episodes, make_options
+from .errors import InvalidArgumentError, ShapeError
+from .rendering import RENDER_MODES, LazyRenderer
+
+
+class FormationParallelEnv(ParallelEnv):
+    """Multi-agent formation keeping among obstacles (see :func:`parallel_env`)."""
+
+    metadata = {"name": "formation_env_v0", "render_modes": list(RENDER_MODES), "render_fps": 10,
+                "is_parallelizable": True}
+
+    def __init__(self, scenario, *, render_mode: str | None = None, **options) -> None:
+        self.options = make_options(options)
+        self._ep = Episodes(scenario, 1, self.options)
+        sc = self.scenario = self._ep.scenario
+        f = sc.formation
+        self.metadata = dict(self.metadata, render_fps=round(1.0 / sc.dt))
+        self._renderer = LazyRenderer(sc, render_mode, self.metadata["render_fps"])  # checks the mode
+        self.render_mode = render_mode
+        order = [f.leader] + [i for i in range(f.n_vehicles) if i != f.leader]
+        self._index = {f"vehicle_{i}": i for i in order}
+        self.possible_agents = [f"vehicle_{i}" for i in order]
+        self.agents: list[str] = []
+        dim = self._ep.obs_layout.dim
+        self._obs_space = spaces.Box(-np.inf, np.inf, (dim,), np.float32)
+        self._act_space = spaces.Box(-sc.u_max, sc.u_max, (f.dim,), np.float32)
+        self.observation_spaces = {a: self._obs_space for a in self.possible_agents}
+        self.action_spaces = {a: self._act_space for a in self.possible_agents}
+        self.state_space = spaces.Box(-np.inf, np.inf, (self._ep.core.layout.dim,), np.float64)
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        # one shared object per space: PettingZoo's tests need the same object every call
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[agent]
+
+    # ------------------------------------------------------------------ API
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self._ep.reset(seeds=[seed])
+        self.agents = list(self.possible_agents)
+        return self._observations(), self._infos()
+
+    def step(self, actions: dict):
+        if not self.agents:
+            raise InvalidArgumentError("the episode is over (no live agents); call reset() first")
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")
+        unknown = sorted(set(actions) - set(self.agents))
+        missing = sorted(set(self.agents) - set(actions))
+        if unknown or missing:
+            raise InvalidArgumentError(f"actions must name every live agent once: missing {missing}, "
+                                       f"unknown {unknown}")
+        m = self.scenario.formation.dim
+        u = np.zeros((1, len(self.possible_agents), m))
+        for agent, act in actions.items():
+            arr = np.asarray(act, dtype=np.float64)
+            if arr.shape != (m,):
+                raise ShapeError(f"action of {agent} must have shape ({m},), got {arr.shape}")
+            u[0, self._index[agent]] = arr
+        rewards, terminated, truncated = self._ep.step(u)
+        obs, infos = self._observations(), self._infos()
+        rew = {a: float(rewards[0, self._index[a]]) for a in self.agents}
+        term = {a: bool(terminated[0]) for a in self.agents}
+        trunc = {a: bool(truncated[0]) for a in self.agents}
+        if terminated[0] or truncated[0]:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rew, term, trunc, infos
+
+    def state(self) -> np.ndarray:
+        """The global state (float64), from which :class:`NashNSBBCPolicy` acts."""
+        return self._ep.state()[0]
+
+    def render(self):
+        return self._renderer.frame(self._ep.core)
+
+    def close(self) -> None:
+        self._renderer.close()
+
+    # ------------------------------------------------------------------ helpers
+    def _observations(self) -> dict:
+        obs = self._ep.local_observations()[0]
+        return {a: obs[self._index[a]] for a in self.agents}
+
+    def _infos(self) -> dict:
+        inf = self._ep.infos
+        out = {}
+        for a in self.agents:
+            i = self._index[a]
+            out[a] = {k: (v[0, i].copy() if v.ndim == 3 else v[0, i].item()) for k, v in inf.items()}
+        return out
+
+
+def parallel_env(scenario, **kwargs) -> FormationParallelEnv:
+    """The PettingZoo parallel environment of a scenario.
+
+    Parameters
+    ----------
+    scenario : str or Scenario
+        A registered ID (``formation_env.list_scenarios()``) or a Scenario.
+    render_mode : {"human", "rgb_array"} or None
+    **kwargs
+        The options of :class:`~formation_env.episode.EnvOptions`; anything else is refused.
+    """
+    return FormationParallelEnv(scenario, **kwargs)
