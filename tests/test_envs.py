@@ -1,0 +1,219 @@
+"""The PettingZoo, Gymnasium and vector environments, over the whole registry."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import parallel_api_test, parallel_seed_test, render_test
+from pettingzoo.utils.conversions import parallel_to_aec
+
+import formation_env as fe
+
+IDS = fe.list_scenarios()
+
+
+@pytest.fixture(autouse=True)
+def _quiet():
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*Box observation space (minimum|maximum) value.*")
+        yield
+
+
+@pytest.mark.parametrize("sid", IDS)
+def test_pettingzoo_api_seed_and_render(sid):
+    parallel_api_test(fe.parallel_env(sid), num_cycles=60)
+    parallel_seed_test(lambda: fe.parallel_env(sid), num_cycles=40)
+    render_test(lambda render_mode=None: parallel_to_aec(fe.parallel_env(sid, render_mode=render_mode)))
+
+
+@pytest.mark.parametrize("sid", IDS)
+def test_gymnasium_check_env(sid):
+    env = gym.make(sid)
+    assert env.spec.max_episode_steps == fe.get_scenario(sid).n_steps
+    check_env(env.unwrapped)
+    check_env(gym.make(sid, action_mode="residual", render_mode="rgb_array").unwrapped)
+
+
+def test_sb3_check_env():
+    sb3 = pytest.importorskip("stable_baselines3.common.env_checker", reason="needs the train extra")
+    sb3.check_env(gym.make("Formation-MovingObstacle-v0").unwrapped, warn=False)
+
+
+def test_make_with_module_prefix():
+    assert gym.make("formation_env:Formation-Free-v0").unwrapped.scenario.id == "Formation-Free-v0"
+
+
+def _run_single(sid, seed, actions, **kw):
+    env = gym.make(sid, **kw)           # with Gymnasium's TimeLimit when max_episode_steps is given
+    obs, _ = env.reset(seed=seed)
+    out, again = [obs], False
+    for a in actions:
+        if again:                       # what next-step autoreset does in the vector env
+            obs, _ = env.reset()
+            out.append((obs, 0.0, False, False))
+            again = False
+            continue
+        obs, r, te, tr, _ = env.step(a)
+        out.append((obs, r, te, tr))
+        again = te or tr
+    return out
+
+
+@pytest.mark.parametrize("sid,kw", [("Formation-RandomObstacles-v0", {}),
+                                    ("Formation-StaticObstacle-v0", {"terminate_on_collision": True})])
+def test_vector_env_equals_single_envs_bit_for_bit(sid, kw):
+    B, T = 3, 130
+    envs = gym.make_vec(sid, num_envs=B, vectorization_mode="vector_entry_point", max_episode_steps=60, **kw)
+    assert isinstance(envs.unwrapped, fe.FormationVectorEnv)
+    acts = np.random.default_rng(0).uniform(-3, 3, size=(T, B, 10, 2)).astype(np.float32)
+    obs0, _ = envs.reset(seed=11)
+    vec = [envs.step(acts[k]) for k in range(T)]
+    for i in range(B):
+        single = _run_single(sid, 11 + i, acts[:, i], max_episode_steps=60, **kw)
+        np.testing.assert_array_equal(single[0], obs0[i])
+        for k in range(T):
+            o, r, te, tr = single[k + 1]
+            np.testing.assert_array_equal(vec[k][0][i], o)
+            assert (vec[k][1][i], vec[k][2][i], vec[k][3][i]) == (r, te, tr)
+    ends = np.array([v[2] | v[3] for v in vec])
+    assert ends.any()                   # the run did cross episode ends
+
+
+def test_reference_driving_pettingzoo_reproduces_simulate():
+    sid = "Formation-OncomingSmallObstacle-v0"
+    sc = fe.get_scenario(sid)
+    res = fe.simulate(sc, fe.NashNSBBCPolicy(sc), seed=4)
+    env = fe.parallel_env(sid)
+    env.reset(seed=4)
+    policy = fe.NashNSBBCPolicy(sc)
+    names = env.possible_agents
+    p = [env.state()[:40].reshape(10, 2, 2)[:, 0]]
+    while env.agents:
+        u = policy(env.state())
+        _, _, _, _, infos = env.step({a: u[int(a.split("_")[1])] for a in names})
+        p.append(env.state()[:40].reshape(10, 2, 2)[:, 0])
+    np.testing.assert_array_equal(np.array(p), res.p)
+    # the reference action in the infos is that same controller's
+    sc2 = fe.parallel_env(sid)
+    _, infos = sc2.reset(seed=4)
+    np.testing.assert_array_equal(infos["vehicle_3"]["reference_action"], fe.NashNSBBCPolicy(sc)(sc2.state())[3])
+
+
+def test_gym_residual_zero_is_the_reference():
+    sid = "Formation-MovingObstacle-v0"
+    sc = fe.get_scenario(sid)
+    res = fe.simulate(sc, fe.NashNSBBCPolicy(sc), seed=2)
+    env = gym.make(sid, action_mode="residual")
+    obs, _ = env.reset(seed=2)
+    done = False
+    while not done:
+        obs, r, te, tr, info = env.step(np.zeros((10, 2), np.float32))
+        done = te or tr
+    np.testing.assert_array_equal(obs[:40].reshape(10, 2, 2)[:, 0], res.p[-1])
+
+
+def test_reward_is_the_negated_running_cost_plus_penalty():
+    sc = fe.get_scenario("Formation-StaticObstacle-v0")
+    env = fe.parallel_env(sc.id, collision_penalty=2.5)
+    env.reset(seed=0)
+    lay, N = fe.StateLayout(10, 2, 1), 10
+    game = fe.FormationGame(sc.formation, sc.horizon)
+    _, _, _, G, _ = game.full_matrices()
+    saw_contact = False
+    for _ in range(200):
+        s = lay.unpack(env.state()[None])
+        e = s["e"][0].reshape(-1)                       # z - z_d, [p_0, v_0, p_1, ...]
+        u = np.tile([0.05, 0.0], (N, 1))                 # drives the team into the obstacle
+        _, rew, _, _, infos = env.step({a: u[0] for a in env.agents})
+        for a in env.possible_agents:
+            i = int(a.split("_")[1])
+            cost = e @ G[i] @ e + u[i] @ u[i]
+            contact = infos[a]["obstacle_contact"] or infos[a]["vehicle_contact"]
+            saw_contact |= contact
+            assert rew[a] == pytest.approx(-sc.dt * cost - 2.5 * contact, rel=1e-10, abs=1e-12)
+    assert saw_contact
+
+
+def test_terminate_on_collision():
+    env = fe.parallel_env("Formation-StaticObstacle-v0", terminate_on_collision=True)
+    env.reset(seed=0)
+    steps = 0
+    while env.agents:
+        _, _, term, trunc, _ = env.step({a: np.zeros(2) for a in env.agents})
+        steps += 1
+    assert all(term.values()) and not any(trunc.values()) and steps < 400
+    env = fe.parallel_env("Formation-StaticObstacle-v0")
+    env.reset(seed=0)
+    steps = 0
+    while env.agents:
+        _, _, term, trunc, _ = env.step({a: np.zeros(2) for a in env.agents})
+        steps += 1
+    assert steps == 400 and all(trunc.values()) and not any(term.values())
+
+
+def test_local_observation_entries():
+    env = fe.parallel_env("Formation-StaticObstacle-v0", k_obstacles=2, sensing_range=3.0)
+    obs, _ = env.reset(seed=0)
+    names = env._ep.obs_layout.names()
+    assert len(names) == env.observation_space("vehicle_0").shape[0]
+    col = {n: i for i, n in enumerate(names)}
+    o0, o4 = obs["vehicle_0"], obs["vehicle_4"]
+    # on its slot, at the reference speed, far from the obstacle (15 m ahead, r = 1.5, sensing 3 m)
+    assert o0[col["slot_error.x"]] == 0 and o0[col["velocity.x"]] == 1 and o0[col["is_leader"]] == 1
+    assert o4[col["is_leader"]] == 0 and o4[col["tracking.position.x"]] == 0
+    assert o0[col["obstacle_0.mask"]] == 0
+    # vehicle 4 (row 2, middle) has 6 neighbours; the leader 2
+    deg = lambda o: sum(o[col[f"neighbour_{j}.mask"]] for j in range(6))  # noqa: E731
+    assert deg(o4) == 6 and deg(o0) == 2
+    assert all(o4[col[f"neighbour_{j}.rel_error.x"]] == 0 for j in range(6))
+    # drive straight on: the obstacle comes into range, nearest first, relative position right
+    for _ in range(110):
+        obs, *_ = env.step({a: np.zeros(2) for a in env.agents})
+    o0 = obs["vehicle_0"]
+    p0 = env.state()[:2]
+    assert o0[col["obstacle_0.mask"]] == 1 and o0[col["obstacle_1.mask"]] == 0
+    np.testing.assert_allclose(o0[[col["obstacle_0.rel_position.x"], col["obstacle_0.rel_position.y"]]],
+                               np.array([15.0, -0.3]) - p0, rtol=1e-6)
+    assert o0[col["obstacle_0.radius"]] == pytest.approx(1.5)
+
+
+def test_bad_input():
+    env = fe.parallel_env("Formation-MovingObstacle-v0")
+    env.reset(seed=0)
+    good = {a: np.zeros(2) for a in env.agents}
+    with pytest.raises(ValueError, match=r"shape \(2,\)"):
+        env.step(dict(good, vehicle_3=np.zeros(3)))
+    with pytest.raises(ValueError, match="nan"):
+        env.step(dict(good, vehicle_3=np.array([np.nan, 0.0])))
+    with pytest.raises(ValueError, match="outside the bound"):
+        env.step(dict(good, vehicle_3=np.array([50.0, 0.0])))
+    with pytest.raises(ValueError, match="missing"):
+        env.step({"vehicle_0": np.zeros(2)})
+    with pytest.raises(TypeError, match="unknown environment option 'terminate_on_colision'"):
+        fe.parallel_env("Formation-MovingObstacle-v0", terminate_on_colision=True)
+    with pytest.raises(TypeError, match="unknown environment option"):
+        gym.make("Formation-MovingObstacle-v0", sensing=3.0)
+    with pytest.raises(ValueError, match="action_mode"):
+        gym.make("Formation-MovingObstacle-v0", action_mode="delta")
+    with pytest.raises(ValueError, match="render_mode"):
+        fe.parallel_env("Formation-MovingObstacle-v0", render_mode="ascii")
+    genv = gym.make("Formation-MovingObstacle-v0").unwrapped
+    genv.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(1, 10, 2\)"):
+        genv.step(np.zeros((10, 3)))
+    venv = gym.make_vec("Formation-MovingObstacle-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        venv.step(np.full((2, 10, 2), np.inf))
+    with pytest.raises(fe.UnknownScenarioError, match="Did you mean"):
+        fe.parallel_env("Formation-MovingObstacles-v0")
+
+
+def test_rgb_array_frames():
+    env = gym.make("Formation-MovingObstacle-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 0
+    assert gym.make("Formation-MovingObstacle-v0").unwrapped._renderer._renderer is None  # nothing drawn
