@@ -46,6 +46,16 @@ class FormationParallelEnv(ParallelEnv):
         self.action_spaces = {a: self._act_space for a in self.possible_agents}
         self.state_space = spaces.Box(-np.inf, np.inf, (self._ep.core.layout.dim,), np.float64)
 
+    @property
+    def observation_names(self) -> list[str]:
+        """A name for every entry of a local observation (see :mod:`formation_env.observations`)."""
+        return self._ep.obs_layout.names()
+
+    @property
+    def state_names(self) -> list[str]:
+        """A name for every entry of :meth:`state` (see :mod:`formation_env.state`)."""
+        return self._ep.core.layout.names()
+
     def observation_space(self, agent: str) -> spaces.Box:
         # one shared object per space: PettingZoo's tests need the same object every call
         return self.observation_spaces[agent]

@@ -156,7 +156,8 @@ def test_terminate_on_collision():
 def test_local_observation_entries():
     env = fe.parallel_env("Formation-StaticObstacle-v0", k_obstacles=2, sensing_range=3.0)
     obs, _ = env.reset(seed=0)
-    names = env._ep.obs_layout.names()
+    names = env.observation_names
+    assert env.state_names[-1] == "t" and len(env.state_names) == env.state_space.shape[0]
     assert len(names) == env.observation_space("vehicle_0").shape[0]
     col = {n: i for i, n in enumerate(names)}
     o0, o4 = obs["vehicle_0"], obs["vehicle_4"]
@@ -217,3 +218,25 @@ def test_rgb_array_frames():
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 0
     assert gym.make("Formation-MovingObstacle-v0").unwrapped._renderer._renderer is None  # nothing drawn
+
+
+def test_env_pages_are_up_to_date():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "docs" / "make_env_pages.py"
+    run = subprocess.run([sys.executable, str(script), "--check"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout + run.stderr
+
+
+def test_formation_env_never_imports_torch_or_sb3():
+    import subprocess
+    import sys
+
+    code = ("import formation_env, gymnasium as gym, sys; gym.make('Formation-Free-v0'); "
+            "formation_env.parallel_env('Formation-Free-v0'); "
+            "bad = [m for m in ('torch', 'stable_baselines3', 'supersuit') if m in sys.modules]; "
+            "sys.exit(repr(bad) if bad else 0)")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout + run.stderr
