@@ -24,7 +24,8 @@ class Renderer:
     fps : float
         Frames per second of "human" mode.
     safety : tuple (factor, margin)
-        Safety circles drawn at ``factor * r + margin``.
+        Safety circles drawn at ``factor * r + margin`` (those of the scenario's default
+        avoidance mode).
     """
 
     def __init__(self, scenario, mode: str, fps: float, safety: tuple[float, float],
@@ -100,7 +101,9 @@ class LazyRenderer:
             return None
         if self._renderer is None:
             sc = self.scenario
-            self._renderer = Renderer(sc, self.mode, self.fps, (sc.safety_factor, sc.safety_margin))
+            safety = (sc.leader_safety_factor, sc.leader_safety_margin) if sc.avoid == "leader" \
+                else (sc.safety_factor, sc.safety_margin)
+            self._renderer = Renderer(sc, self.mode, self.fps, safety)
         op, _, pres = core.obstacles()
         return self._renderer.draw(core.p[row], core.desired()[0][row], op[row], core.obs_radius[row],
                                    pres[row], float(core.t[row]))
