@@ -61,10 +61,20 @@ class BatchCore:
         game = FormationGame(f, scenario.horizon, leader_weight=scenario.leader_weight,
                              leader_terminal_weight=scenario.leader_terminal_weight,
                              control_weight=scenario.control_weight)
-        self._G = game.axis_matrices()[3]                      # (N, 2N, 2N) per-axis G_i
         self._r = np.array(game.control_weight)
         self._tails = np.array([e[0] for e in f.edges], dtype=int)
         self._heads = np.array([e[1] for e in f.edges], dtype=int)
+        # e^T G_i e = sum over the edges k incident to i of lambda_k |e_head - e_tail|^2 (G_i is
+        # never formed): each player gathers its incident edges, padded to the largest degree
+        # with a zero edge q
+        inc = [[k for k, e in enumerate(f.edges) if i in e] for i in range(N)]
+        deg = max((len(x) for x in inc), default=0)
+        self._incident = np.array([x + [len(f.edges)] * (deg - len(x)) for x in inc], dtype=int).reshape(N, deg)
+        self._lam = np.append(np.array(f.running_weights, dtype=float), 0.0)           # (q + 1,)
+        self._self_inf = np.where(np.eye(N, dtype=bool), np.inf, 0.0)                  # (N, N)
+        self._version = 0
+        self._cache_version = -1
+        self._cache: tuple = ()
 
     # ------------------------------------------------------------------ episodes
     def reset(self, rows=None, seeds=None, rngs=None) -> None:
@@ -91,21 +101,31 @@ class BatchCore:
                 self.obs_radius[row, k] = ob.radius
                 self.obs_appear[row, k] = ob.appear_time
             self.steps[row] = 0
+        self._version += 1
 
     @property
     def t(self) -> np.ndarray:
         """Time of every row [s]: ``steps * dt`` (exact multiples, as in :func:`simulate`)."""
         return self.steps * self.scenario.dt
 
+    def _derived(self) -> tuple:
+        """Everything that follows from the time alone, computed once per step."""
+        if self._cache_version != self._version:
+            t = self.t
+            p_d, v_d, a_ref = self.scenario.desired(t)
+            pos = self.obs_center + self.obs_velocity * t[:, None, None]
+            self._cache = (p_d, v_d, a_ref, pos, t[:, None] >= self.obs_appear)
+            self._cache_version = self._version
+        return self._cache
+
     def desired(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Desired slots and velocities (B, N, m), reference acceleration (B, m)."""
-        return self.scenario.desired(self.t)
+        """Desired slots and velocities (B, N, m), reference acceleration (B, m). Read-only use."""
+        return self._derived()[:3]
 
     def obstacles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Obstacle positions, velocities (B, K, m) and presence (B, K) now."""
-        t = self.t
-        pos = self.obs_center + self.obs_velocity * t[:, None, None]
-        return pos, self.obs_velocity, t[:, None] >= self.obs_appear
+        """Obstacle positions, velocities (B, K, m) and presence (B, K) now. Read-only use."""
+        d = self._derived()
+        return d[3], self.obs_velocity, d[4]
 
     def state(self) -> np.ndarray:
         """The global state of every row, (B, state_dim) float64 (see :mod:`formation_env.state`)."""
@@ -137,6 +157,7 @@ class BatchCore:
         """Advance every row by one step with accelerations ``u`` (B, N, m) (already checked)."""
         self.p, self.v = zoh_step(self.p, self.v, u, self.scenario.dt)
         self.steps += 1
+        self._version += 1
 
     # ------------------------------------------------------------------ costs, contacts
     def running_costs(self, u: np.ndarray) -> dict[str, np.ndarray]:
@@ -146,13 +167,22 @@ class BatchCore:
         tracking term is the leader's ``g |z_leader - z_ref|^2``), ``control = u_i^T R_ii u_i``.
         """
         p_d, v_d, _ = self.desired()
-        e = np.stack([self.p - p_d, self.v - v_d], axis=2).reshape(self.B, 2 * self.N, self.m)
-        total = np.einsum("bam,iac,bcm->bi", e, self._G, e)
+        ep, ev = self.p - p_d, self.v - v_d
+        dp = ep[:, self._heads] - ep[:, self._tails]
+        dv = ev[:, self._heads] - ev[:, self._tails]
+        sq = np.zeros((self.B, len(self._lam)))
+        sq[:, :-1] = np.sum(dp * dp, axis=2) + np.sum(dv * dv, axis=2)
+        per = (sq * self._lam)[:, self._incident]                                     # (B, N, deg)
+        # summed slice by slice: @, einsum and axis reductions may add in an order that depends
+        # on B, and every row must come out bit for bit the same whatever the batch size
+        formation = np.zeros((self.B, self.N))
+        for j in range(per.shape[2]):
+            formation += per[:, :, j]
         lead = self.scenario.formation.leader
-        tracking = np.zeros_like(total)
-        tracking[:, lead] = self.scenario.leader_weight * np.sum(e[:, 2 * lead:2 * lead + 2] ** 2, axis=(1, 2))
-        return {"formation": total - tracking, "tracking": tracking,
-                "control": self._r * np.sum(u * u, axis=2)}
+        tracking = np.zeros_like(formation)
+        tracking[:, lead] = self.scenario.leader_weight * (np.sum(ep[:, lead] ** 2, axis=1)
+                                                           + np.sum(ev[:, lead] ** 2, axis=1))
+        return {"formation": formation, "tracking": tracking, "control": self._r * np.sum(u * u, axis=2)}
 
     def clearances(self) -> tuple[np.ndarray, np.ndarray]:
         """Smallest clearance of every vehicle to a present obstacle and to another vehicle, (B, N).
@@ -160,17 +190,17 @@ class BatchCore:
         Clearances are surface to surface (vehicles are discs of ``vehicle_radius``); ``inf``
         where there is nothing to be near. Negative means contact.
         """
-        rv = self.scenario.vehicle_radius
+        rv, p = self.scenario.vehicle_radius, self.p
         if self.K:
             op, _, pres = self.obstacles()
-            d = np.linalg.norm(self.p[:, :, None] - op[:, None], axis=-1) - self.obs_radius[:, None] - rv
+            d2 = sum((p[:, :, None, a] - op[:, None, :, a]) ** 2 for a in range(self.m))
+            d = np.sqrt(d2) - self.obs_radius[:, None] - rv
             obs = np.where(pres[:, None], d, np.inf).min(axis=2)
         else:
             obs = np.full((self.B, self.N), np.inf)
-        if self.N > 1:
-            dv = np.linalg.norm(self.p[:, :, None] - self.p[:, None], axis=-1) - 2 * rv
-            dv[:, np.arange(self.N), np.arange(self.N)] = np.inf
-            veh = dv.min(axis=2)
+        if self.N > 1:  # squared distances axis by axis: no (B, N, N, m) temporary
+            d2 = sum((p[:, :, None, a] - p[:, None, :, a]) ** 2 for a in range(self.m)) + self._self_inf
+            veh = np.sqrt(d2.min(axis=2)) - 2 * rv
         else:
             veh = np.full((self.B, self.N), np.inf)
         return obs, veh

@@ -57,12 +57,19 @@ class StateLayout:
         ``p, v, p_d, v_d``: (B, N, m); ``a_ref``: (B, m); ``obs_p, obs_v``: (B, K, m);
         ``obs_r, obs_present``: (B, K); ``t``: (B,).
         """
-        B = np.shape(p)[0]
-        z = np.stack([p, v], axis=2).reshape(B, -1)
-        zd = np.stack([p_d, v_d], axis=2).reshape(B, -1)
-        ob = np.concatenate([obs_p, obs_v, np.asarray(obs_r)[..., None],
-                             np.asarray(obs_present, dtype=float)[..., None]], axis=2)
-        return np.concatenate([z, zd, a_ref, ob.reshape(B, -1), np.reshape(t, (B, 1))], axis=1)
+        B, n, m, k = np.shape(p)[0], self.n, self.m, self.k
+        out = np.empty((B, self.dim))
+        zs = 2 * n * m
+        z = out[:, :zs].reshape(B, n, 2, m)          # views into out: filled in place
+        z[:, :, 0], z[:, :, 1] = p, v
+        zd = out[:, zs:2 * zs].reshape(B, n, 2, m)
+        zd[:, :, 0], zd[:, :, 1] = p_d, v_d
+        out[:, 2 * zs:2 * zs + m] = a_ref
+        ob = out[:, 2 * zs + m:-1].reshape(B, k, 2 * m + 2)
+        ob[:, :, :m], ob[:, :, m:2 * m] = obs_p, obs_v
+        ob[:, :, 2 * m], ob[:, :, 2 * m + 1] = obs_r, obs_present
+        out[:, -1] = t
+        return out
 
     def unpack(self, state) -> dict[str, np.ndarray]:
         """Split validated states (B, dim) into named arrays (views where possible)."""
