@@ -168,11 +168,13 @@ class BatchCore:
         """
         p_d, v_d, _ = self.desired()
         ep, ev = self.p - p_d, self.v - v_d
-        dp = ep[:, self._heads] - ep[:, self._tails]
-        dv = ev[:, self._heads] - ev[:, self._tails]
+        # np.take and sums axis by axis: much faster than fancy indexing and reductions over
+        # the short trailing axis m
+        dp = np.take(ep, self._heads, axis=1) - np.take(ep, self._tails, axis=1)
+        dv = np.take(ev, self._heads, axis=1) - np.take(ev, self._tails, axis=1)
         sq = np.zeros((self.B, len(self._lam)))
-        sq[:, :-1] = np.sum(dp * dp, axis=2) + np.sum(dv * dv, axis=2)
-        per = (sq * self._lam)[:, self._incident]                                     # (B, N, deg)
+        sq[:, :-1] = _sq_norm(dp) + _sq_norm(dv)
+        per = np.take(sq * self._lam, self._incident, axis=1)                       # (B, N, deg)
         # summed slice by slice: @, einsum and axis reductions may add in an order that depends
         # on B, and every row must come out bit for bit the same whatever the batch size
         formation = np.zeros((self.B, self.N))
@@ -180,9 +182,8 @@ class BatchCore:
             formation += per[:, :, j]
         lead = self.scenario.formation.leader
         tracking = np.zeros_like(formation)
-        tracking[:, lead] = self.scenario.leader_weight * (np.sum(ep[:, lead] ** 2, axis=1)
-                                                           + np.sum(ev[:, lead] ** 2, axis=1))
-        return {"formation": formation, "tracking": tracking, "control": self._r * np.sum(u * u, axis=2)}
+        tracking[:, lead] = self.scenario.leader_weight * (_sq_norm(ep[:, lead]) + _sq_norm(ev[:, lead]))
+        return {"formation": formation, "tracking": tracking, "control": self._r * _sq_norm(u)}
 
     def clearances(self) -> tuple[np.ndarray, np.ndarray]:
         """Smallest clearance of every vehicle to a present obstacle and to another vehicle, (B, N).
@@ -191,20 +192,29 @@ class BatchCore:
         where there is nothing to be near. Negative means contact.
         """
         rv, p = self.scenario.vehicle_radius, self.p
+        x = [p[:, :, a] for a in range(self.m)]
+        obs = np.full((self.B, self.N), np.inf)
         if self.K:
             op, _, pres = self.obstacles()
-            d2 = sum((p[:, :, None, a] - op[:, None, :, a]) ** 2 for a in range(self.m))
-            d = np.sqrt(d2) - self.obs_radius[:, None] - rv
-            obs = np.where(pres[:, None], d, np.inf).min(axis=2)
-        else:
-            obs = np.full((self.B, self.N), np.inf)
-        if self.N > 1:  # squared distances axis by axis: no (B, N, N, m) temporary
-            d2 = sum((p[:, :, None, a] - p[:, None, :, a]) ** 2 for a in range(self.m)) + self._self_inf
-            veh = np.sqrt(d2.min(axis=2)) - 2 * rv
-        else:
-            veh = np.full((self.B, self.N), np.inf)
-        return obs, veh
+            for k in range(self.K):  # one obstacle at a time: (B, N) arrays only
+                d = np.sqrt(sum((x[a] - op[:, k, a:a + 1]) ** 2 for a in range(self.m))) - rv
+                d -= self.obs_radius[:, k:k + 1]
+                np.minimum(obs, np.where(pres[:, k:k + 1], d, np.inf), out=obs)
+        best = np.full((self.B, self.N), np.inf)
+        for j in range(self.N if self.N > 1 else 0):  # squared distances to vehicle j
+            d2 = sum((x[a] - x[a][:, j:j + 1]) ** 2 for a in range(self.m))
+            d2[:, j] = np.inf
+            np.minimum(best, d2, out=best)
+        return obs, np.sqrt(best) - 2 * rv
 
     def slot_errors(self) -> np.ndarray:
         """Distance of every vehicle from its desired slot [m], (B, N)."""
-        return np.linalg.norm(self.p - self.desired()[0], axis=2)
+        return np.sqrt(_sq_norm(self.p - self.desired()[0]))
+
+
+def _sq_norm(x: np.ndarray) -> np.ndarray:
+    """Squared norm over the last (short) axis, written out: faster than a reduction over it."""
+    out = x[..., 0] * x[..., 0]
+    for a in range(1, x.shape[-1]):
+        out = out + x[..., a] * x[..., a]
+    return out
