@@ -146,44 +146,92 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
     active, side : ndarray (B, N, K)
         Updated task states (feed them back next step).
     """
-    if obs_p.shape[1] == 0:
-        return u_nom.copy(), np.zeros(active_prev.shape, bool), np.zeros(side_prev.shape)
-    q = p[:, :, None, :] - obs_p[:, None, :, :]                    # (B, N, K, m)
-    sigma = np.linalg.norm(q, axis=-1)
+    B, N, m = p.shape
+    K = obs_p.shape[1]
+    a = u_nom.copy()
+    active = np.zeros((B, N, K), bool)
+    side = np.zeros((B, N, K))
+    if K == 0:
+        return a, active, side
+    present = np.broadcast_to(obs_present[:, None, :] if np.ndim(obs_present) == 2 else obs_present, (B, N, K))
+    d = np.broadcast_to(safety_radius[:, None, :] if np.ndim(safety_radius) == 2 else safety_radius, (B, N, K))
+    # cheap prefilter: a pair can be in reach only if sigma < (d + lookahead |q_dot|) (1 + h),
+    # and |q_dot| <= |v| + |v_o|; only the vehicles with such a pair (or an active task)
+    # go through the full computation
+    sig2 = sum((p[:, :, None, i] - obs_p[:, None, :, i]) ** 2 for i in range(m))
+    speed = np.sqrt(sum(v[..., i] ** 2 for i in range(m)))
+    ospeed = np.sqrt(sum(obs_v[..., i] ** 2 for i in range(m)))
+    bound = (d + params.lookahead_s * (speed[:, :, None] + ospeed[:, None, :])) * (1.0 + params.hysteresis)
+    cand = (present & (sig2 < bound * bound)) | active_prev
+    rows = np.flatnonzero(cand.any(axis=2).reshape(-1))
+    if rows.size == 0:
+        return a, active, side
+    b = rows // N
+    out, act, sd = _nsb_rows(p.reshape(B * N, m)[rows], v.reshape(B * N, m)[rows],
+                             u_nom.reshape(B * N, m)[rows], obs_p[b], obs_v[b],
+                             present.reshape(B * N, K)[rows], d.reshape(B * N, K)[rows],
+                             active_prev.reshape(B * N, K)[rows], side_prev.reshape(B * N, K)[rows],
+                             params, hard)
+    a.reshape(B * N, m)[rows] = out
+    active.reshape(B * N, K)[rows] = act
+    side.reshape(B * N, K)[rows] = sd
+    return a, active, side
+
+
+def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Dot product over the last (short) axis, written out term by term (order fixed)."""
+    out = x[..., 0] * y[..., 0]
+    for i in range(1, x.shape[-1]):
+        out = out + x[..., i] * y[..., i]
+    return out
+
+
+def _nsb_rows(p, v, u_nom, obs_p, obs_v, present, d, active_prev, side_prev, params: NSBParams, hard):
+    """The NSB command of R vehicles (rows) against their K obstacles.
+
+    ``p, v, u_nom``: (R, m); ``obs_p, obs_v``: (R, K, m); ``present, d, active_prev,
+    side_prev``: (R, K). Returns the command (R, m), active (R, K) and side (R, K).
+    """
+    R, K = present.shape
+    q = p[:, None, :] - obs_p                                       # (R, K, m)
+    sigma = np.sqrt(_dot(q, q))
     safe = np.maximum(sigma, 1e-12)
     # at the centre itself (a vehicle and itself, when vehicles are obstacles) any unit
     # direction will do: the pair is absent, but its numbers must stay finite
     e_x = np.zeros(q.shape[-1])
     e_x[0] = 1.0
     r_hat = np.where((sigma > 1e-12)[..., None], q / safe[..., None], e_x)
-    qd = v[:, :, None, :] - obs_v[:, None, :, :]
-    sigma_d = np.sum(r_hat * qd, axis=-1)
-    centripetal = np.maximum(np.sum(qd * qd, axis=-1) - sigma_d ** 2, 0.0) / safe
-    d = safety_radius[:, None, :] if np.ndim(safety_radius) == 2 else safety_radius
-    present = obs_present[:, None, :] if np.ndim(obs_present) == 2 else obs_present
+    qd = v[:, None, :] - obs_v
+    sigma_d = _dot(r_hat, qd)
+    centripetal = np.maximum(_dot(qd, qd) - sigma_d ** 2, 0.0) / safe
     required = params.k_p * (d - sigma) - params.k_d * sigma_d - centripetal  # r^T a wanted
-    u_b = u_nom[:, :, None, :]
-    radial_nom = np.sum(r_hat * u_b, axis=-1)
+    u_b = u_nom[:, None, :]
+    radial_nom = _dot(r_hat, u_b)
     reach = d + params.lookahead_s * np.maximum(-sigma_d, 0.0)
     zone = present & ((sigma < reach) | (active_prev & (sigma < reach * (1.0 + params.hysteresis))))
-    active = zone & (radial_nom < required)
+    act = zone & (radial_nom < required)
 
     tangent = _tangent(r_hat, u_b)
-    tang_nom = np.sum(tangent * u_b, axis=-1)
-    tang_rel = np.sum(tangent * qd, axis=-1)
+    tang_nom = _dot(tangent, u_b)
+    tang_rel = _dot(tangent, qd)
     fresh = np.where(np.abs(tang_rel) > 1e-3, np.sign(tang_rel),
                      np.where(np.abs(tang_nom) > 1e-9, np.sign(tang_nom), 1.0))
-    side = np.where(active, np.where(active_prev & (side_prev != 0), side_prev, fresh), 0.0)
+    sd = np.where(act, np.where(active_prev & (side_prev != 0), side_prev, fresh), 0.0)
+    out = u_nom.copy()
+    busy = np.flatnonzero(act.any(axis=1))
+    if busy.size == 0:
+        return out, act, sd
+    sub = lambda x: x[busy]  # noqa: E731
+    a_busy, act_busy, sd_busy = _resolve(sub(u_nom), sub(act), sub(zone), sub(r_hat), sub(tangent),
+                                         sub(required), sub(sigma) - sub(d), sub(sd), params, hard)
+    out[busy], act[busy], sd[busy] = a_busy, act_busy, sd_busy
+    return out, act, sd
 
-    a = u_nom.copy()
-    rows = np.flatnonzero(active.any(axis=2).reshape(-1))
-    if rows.size == 0:
-        return a, active, side
-    B, N, K, m = q.shape
-    flat = lambda x: x.reshape(B * N, K, *x.shape[3:])[rows]  # noqa: E731
-    act, near, rh, tg, x = flat(active), flat(zone), flat(r_hat), flat(tangent), flat(required)
-    gap = flat(sigma) - flat(d * np.ones_like(sigma))
-    R = np.arange(rows.size)
+
+def _resolve(u, act, near, rh, tg, x, gap, sd, params: NSBParams, hard):
+    """Commands of the vehicles with at least one active task (see the module docstring)."""
+    n, K = act.shape
+    R = np.arange(n)
     # primary task: the obstacle whose circle is most violated
     k1 = np.argmin(np.where(act, gap, np.inf), axis=1)
     r1, t1, x1 = rh[R, k1], tg[R, k1], x[R, k1]
@@ -195,31 +243,27 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
     # (out of the wedge between them: the local minimum of stacked tasks)
     rivals = act & (np.arange(K) != k1[:, None])
     j = np.argmin(np.where(rivals, gap, np.inf), axis=1)
-    away = np.sign(np.einsum("rm,rm->r", t1, rh[R, j]))
-    sd = flat(side)
+    away = np.sign(_dot(t1, rh[R, j]))
     s1 = np.where(rivals.any(axis=1) & (away != 0), away, sd[R, k1])
+    sd = sd.copy()
     sd[R, k1] = s1
-    side.reshape(B * N, K)[rows] = sd
     # deadlock escape: at least min_slide x inward push along the kept side
-    u = u_nom.reshape(B * N, m)[rows]
-    inward = np.maximum(-np.einsum("rm,rm->r", r1, u), 0.0)
-    boost = np.maximum(params.min_slide * inward - s1 * np.einsum("rm,rm->r", t1, u), 0.0)
+    inward = np.maximum(-_dot(r1, u), 0.0)
+    boost = np.maximum(params.min_slide * inward - s1 * _dot(t1, u), 0.0)
     u = u + (boost * s1)[:, None] * t1
-    out = r1 * x1[:, None] + u - r1 * np.einsum("rm,rm->r", r1, u)[:, None]
+    out = r1 * x1[:, None] + u - r1 * _dot(r1, u)[:, None]
     # the other active tasks as inequalities r_j^T a >= x_j, met by sliding further along t1
-    slack = np.einsum("rkm,rm->rk", rh, out) - x
-    helps = s1[:, None] * np.einsum("rkm,rm->rk", rh, t1)
+    slack = _dot(rh, out[:, None, :]) - x
+    helps = s1[:, None] * _dot(rh, t1[:, None, :])
     binding = others & (slack < 0)
     fix = binding & (helps > 1e-6)
     beta = np.where(fix, -slack / np.where(fix, helps, 1.0), 0.0).max(axis=1)
     out = out + (beta * s1)[:, None] * t1
-    still = (others & (np.einsum("rkm,rm->rk", rh, out) - x < -1e-9)).any(axis=1)
+    still = (others & (_dot(rh, out[:, None, :]) - x < -1e-9)).any(axis=1)
     act = act | binding
     if still.any():  # sliding cannot meet them all: every task as an equality (stacked)
         J = np.where(act[still][..., None], rh[still], 0.0)
         xs = np.where(act[still], x[still], 0.0)
         us = u[still]
         out[still] = np.einsum("rmk,rk->rm", np.linalg.pinv(J), xs - np.einsum("rkm,rm->rk", J, us)) + us
-    a.reshape(B * N, m)[rows] = out
-    active.reshape(B * N, K)[rows] = act
-    return a, active, side
+    return out, act, sd

@@ -97,7 +97,7 @@ class NashNSBBCPolicy:
                                   leader_terminal_weight=scenario.leader_terminal_weight,
                                   control_weight=scenario.control_weight)
         sol = self.game.solve()
-        self._K3 = sol.gain_axis.reshape(f.n_vehicles, f.n_vehicles, 2)
+        self._K2T = np.ascontiguousarray(sol.gain_axis.T)   # (2N, N), per axis
         self.layout = StateLayout(f.n_vehicles, f.dim, scenario.n_obstacle_slots)
         if avoid == "leader":
             self._factor, self._margin = scenario.leader_safety_factor, scenario.leader_safety_margin
@@ -142,8 +142,19 @@ class NashNSBBCPolicy:
             mem = fresh
         restart = t < mem["t"]
         advance = t > mem["t"]
-        new = {k: np.where(_col(restart, v), fresh[k], v) for k, v in mem.items()}
+        if restart.any():
+            new = {k: np.where(_col(restart, v), fresh[k], v) for k, v in mem.items()}
+        else:
+            new = dict(mem)
         adv = advance & ~restart & np.isfinite(new["t"])
+        if adv.all():  # the usual case: every row one step on; the outputs become inputs
+            if self.avoid == "leader":
+                dt = (t - new["t"])[:, None]
+                new["dp"], new["dv"] = zoh_step(new["dp"], new["dv"], new["da"], dt)
+            for key in ("active", "side", "ref_active", "ref_side"):
+                new[key + "_in"] = new[key + "_out"]
+            new["t"] = t.copy()
+            return new
         if adv.any():
             dt = np.where(adv, t - np.where(np.isfinite(new["t"]), new["t"], t), 0.0)[:, None]
             dp, dv = zoh_step(new["dp"], new["dv"], new["da"], dt)
@@ -174,20 +185,23 @@ class NashNSBBCPolicy:
             shift = np.stack([mem["dp"], mem["dv"]], axis=1)[:, None]     # (B, 1, 2, m)
             e = e - shift
             a_ref = a_r
-        u_nash = a_ref[:, None, :] - np.einsum("ijs,bjsm->bim", self._K3, e)
+        B, N, m = e.shape[0], e.shape[1], e.shape[3]
+        # u_nash = a_ref - K e, as one product per axis: (B m, 2N) @ (2N, N)
+        Ke = (e.transpose(0, 3, 1, 2).reshape(B * m, 2 * N) @ self._K2T).reshape(B, m, N)
+        u_nash = a_ref[:, None, :] - Ke.transpose(0, 2, 1)
         nsb_active = np.zeros(u_nash.shape[:2], bool)
         u = u_nash
         if self.avoid == "all":
             # obstacles first, then every vehicle as an obstacle of the others
-            B, N = u_nash.shape[:2]
             K = s["obs_p"].shape[1]
-            others = ~np.eye(N, dtype=bool)
             ob_p = np.concatenate([s["obs_p"], s["p"]], axis=1)
             ob_v = np.concatenate([s["obs_v"], s["v"]], axis=1)
-            pres = np.concatenate([np.broadcast_to(s["obs_present"][:, None, :], (B, N, K)),
-                                   np.broadcast_to(others, (B, N, N))], axis=2)
-            dd = np.concatenate([np.broadcast_to(d[:, None, :], (B, N, K)),
-                                 np.full((B, N, N), self.scenario.vehicle_safety_distance)], axis=2)
+            pres = np.empty((B, N, K + N), bool)
+            pres[:, :, :K] = s["obs_present"][:, None, :]
+            pres[:, :, K:] = ~np.eye(N, dtype=bool)
+            dd = np.empty((B, N, K + N))
+            dd[:, :, :K] = d[:, None, :]
+            dd[:, :, K:] = self.scenario.vehicle_safety_distance
             hard = np.arange(K + N) < K
             u, act, side = nsb_command(s["p"], s["v"], u_nash, ob_p, ob_v, pres, dd,
                                        mem["active_in"], mem["side_in"], self.nsb, hard=hard)
