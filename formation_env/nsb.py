@@ -117,7 +117,7 @@ def _tangent(r_hat: np.ndarray, u_nom: np.ndarray) -> np.ndarray:
 
 
 def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_prev, side_prev,
-                params: NSBParams, hard=None):
+                params: NSBParams, *, vehicle_distance: float | None = None):
     """NSB acceleration of every vehicle against every obstacle, batched.
 
     Parameters
@@ -126,56 +126,94 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
         Positions, velocities and nominal (Nash) accelerations.
     obs_p, obs_v : ndarray (B, K, m)
         Obstacle positions and velocities.
-    obs_present : ndarray (B, K) or (B, N, K) of bool
-        Whether each obstacle is there (for each vehicle, in the second form: a vehicle
-        treated as an obstacle is absent for itself).
-    safety_radius : ndarray (B, K) or (B, N, K)
+    obs_present : ndarray (B, K) of bool
+        Whether each obstacle is there.
+    safety_radius : ndarray (B, K)
         d of every obstacle [m].
-    active_prev, side_prev : ndarray (B, N, K)
-        Which tasks were active the step before, and their chosen side (+1, -1; 0 if none).
+    active_prev, side_prev : ndarray (B, N, K + V)
+        Which tasks were active the step before, and their chosen side (+1, -1; 0 if none);
+        V = N with ``vehicle_distance``, else 0.
     params : NSBParams
-    hard : ndarray (K,) of bool, optional
-        Obstacles whose task is kept as an inequality whenever the vehicle is in reach,
-        even if the nominal command does not conflict with it (real obstacles, as against
-        other vehicles). Default: all of them.
+    vehicle_distance : float, optional
+        If given, every other vehicle is an obstacle too (task index K + j for vehicle j),
+        with this safety distance between centres. Real obstacles stay hard constraints
+        against these tasks (see the module docstring).
 
     Returns
     -------
     a : ndarray (B, N, m)
         Commanded accelerations.
-    active, side : ndarray (B, N, K)
+    active, side : ndarray (B, N, K + V)
         Updated task states (feed them back next step).
     """
     B, N, m = p.shape
     K = obs_p.shape[1]
+    V = N if vehicle_distance is not None else 0
     a = u_nom.copy()
-    active = np.zeros((B, N, K), bool)
-    side = np.zeros((B, N, K))
-    if K == 0:
+    active = np.zeros((B, N, K + V), bool)
+    side = np.zeros((B, N, K + V))
+    if K + V == 0:
         return a, active, side
-    present = np.broadcast_to(obs_present[:, None, :] if np.ndim(obs_present) == 2 else obs_present, (B, N, K))
-    d = np.broadcast_to(safety_radius[:, None, :] if np.ndim(safety_radius) == 2 else safety_radius, (B, N, K))
-    # cheap prefilter: a pair can be in reach only if sigma < (d + lookahead |q_dot|) (1 + h),
-    # and |q_dot| <= |v| + |v_o|; only the vehicles with such a pair (or an active task)
-    # go through the full computation
-    sig2 = sum((p[:, :, None, i] - obs_p[:, None, :, i]) ** 2 for i in range(m))
-    speed = np.sqrt(sum(v[..., i] ** 2 for i in range(m)))
-    ospeed = np.sqrt(sum(obs_v[..., i] ** 2 for i in range(m)))
-    bound = (d + params.lookahead_s * (speed[:, :, None] + ospeed[:, None, :])) * (1.0 + params.hysteresis)
-    cand = (present & (sig2 < bound * bound)) | active_prev
-    rows = np.flatnonzero(cand.any(axis=2).reshape(-1))
+    # prefilter: only the vehicles with a pair in reach (sigma < reach (1 + h), the zone test
+    # below) or an active task go through the full computation; computed axis by axis
+    cand = active_prev.any(axis=2)
+    xp = [np.ascontiguousarray(p[:, :, i]) for i in range(m)]
+    xv = [np.ascontiguousarray(v[:, :, i]) for i in range(m)]
+    if K:
+        near = _in_reach([x[:, :, None] - obs_p[:, None, :, i] for i, x in enumerate(xp)],
+                         [x[:, :, None] - obs_v[:, None, :, i] for i, x in enumerate(xv)],
+                         safety_radius[:, None, :], params)
+        cand |= (near & obs_present[:, None, :]).any(axis=2)
+    if V:  # each pair of vehicles once
+        I, J = np.triu_indices(N, 1)
+        near = _in_reach([np.take(x, I, axis=1) - np.take(x, J, axis=1) for x in xp],
+                         [np.take(x, I, axis=1) - np.take(x, J, axis=1) for x in xv], vehicle_distance, params)
+        cand |= (near.astype(float) @ _pair_incidence(N)) > 0
+    rows = np.flatnonzero(cand.reshape(-1))
     if rows.size == 0:
         return a, active, side
-    b = rows // N
+    b, i = rows // N, rows % N
+    ob_p, ob_v = obs_p[b], obs_v[b]
+    pres = np.broadcast_to(obs_present[b], (rows.size, K))
+    d = safety_radius[b]
+    if V:
+        ob_p = np.concatenate([ob_p, p[b]], axis=1)
+        ob_v = np.concatenate([ob_v, v[b]], axis=1)
+        pres = np.concatenate([pres, ~np.eye(N, dtype=bool)[i]], axis=1)
+        d = np.concatenate([d, np.full((rows.size, N), float(vehicle_distance))], axis=1)
+    hard = np.arange(K + V) < K
     out, act, sd = _nsb_rows(p.reshape(B * N, m)[rows], v.reshape(B * N, m)[rows],
-                             u_nom.reshape(B * N, m)[rows], obs_p[b], obs_v[b],
-                             present.reshape(B * N, K)[rows], d.reshape(B * N, K)[rows],
-                             active_prev.reshape(B * N, K)[rows], side_prev.reshape(B * N, K)[rows],
+                             u_nom.reshape(B * N, m)[rows], ob_p, ob_v, pres, d,
+                             active_prev.reshape(B * N, K + V)[rows], side_prev.reshape(B * N, K + V)[rows],
                              params, hard)
     a.reshape(B * N, m)[rows] = out
-    active.reshape(B * N, K)[rows] = act
-    side.reshape(B * N, K)[rows] = sd
+    active.reshape(B * N, K + V)[rows] = act
+    side.reshape(B * N, K + V)[rows] = sd
     return a, active, side
+
+
+def _in_reach(dq, dv, d, params: NSBParams) -> np.ndarray:
+    """``sigma < (d + lookahead max(0, closing speed)) (1 + hysteresis)`` from per-axis differences."""
+    s2 = dq[0] * dq[0]
+    qv = dq[0] * dv[0]
+    for x, y in zip(dq[1:], dv[1:], strict=True):
+        s2 += x * x
+        qv += x * y
+    # sigma < (d + L max(0, -qv / sigma)) (1 + h)  <=>  sigma^2 < (1 + h)(d sigma + L max(0, -qv))
+    rhs = np.maximum(-qv, 0.0)
+    rhs *= params.lookahead_s
+    rhs += d * np.sqrt(s2)
+    rhs *= 1.0 + params.hysteresis
+    return s2 < rhs
+
+
+def _pair_incidence(N: int) -> np.ndarray:
+    """(pairs, N) matrix with a 1 where vehicle n belongs to pair (i < j)."""
+    I, J = np.triu_indices(N, 1)
+    M = np.zeros((len(I), N))
+    M[np.arange(len(I)), I] = 1.0
+    M[np.arange(len(I)), J] = 1.0
+    return M
 
 
 def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -192,19 +192,10 @@ class NashNSBBCPolicy:
         nsb_active = np.zeros(u_nash.shape[:2], bool)
         u = u_nash
         if self.avoid == "all":
-            # obstacles first, then every vehicle as an obstacle of the others
-            K = s["obs_p"].shape[1]
-            ob_p = np.concatenate([s["obs_p"], s["p"]], axis=1)
-            ob_v = np.concatenate([s["obs_v"], s["v"]], axis=1)
-            pres = np.empty((B, N, K + N), bool)
-            pres[:, :, :K] = s["obs_present"][:, None, :]
-            pres[:, :, K:] = ~np.eye(N, dtype=bool)
-            dd = np.empty((B, N, K + N))
-            dd[:, :, :K] = d[:, None, :]
-            dd[:, :, K:] = self.scenario.vehicle_safety_distance
-            hard = np.arange(K + N) < K
-            u, act, side = nsb_command(s["p"], s["v"], u_nash, ob_p, ob_v, pres, dd,
-                                       mem["active_in"], mem["side_in"], self.nsb, hard=hard)
+            # the obstacles, then every other vehicle as an obstacle too
+            u, act, side = nsb_command(s["p"], s["v"], u_nash, s["obs_p"], s["obs_v"], s["obs_present"], d,
+                                       mem["active_in"], mem["side_in"], self.nsb,
+                                       vehicle_distance=self.scenario.vehicle_safety_distance)
             mem["active_out"], mem["side_out"] = act, side
             nsb_active = act.any(axis=2)
         elif self.avoid == "leader":
