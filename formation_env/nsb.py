@@ -51,6 +51,7 @@ acceleration is at least ``min_slide`` times the nominal's inward push.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,11 +165,10 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
                          [x[:, :, None] - obs_v[:, None, :, i] for i, x in enumerate(xv)],
                          safety_radius[:, None, :], params)
         cand |= (near & obs_present[:, None, :]).any(axis=2)
-    if V:  # each pair of vehicles once
-        I, J = np.triu_indices(N, 1)
-        near = _in_reach([np.take(x, I, axis=1) - np.take(x, J, axis=1) for x in xp],
-                         [np.take(x, I, axis=1) - np.take(x, J, axis=1) for x in xv], vehicle_distance, params)
-        cand |= (near.astype(float) @ _pair_incidence(N)) > 0
+    if V:  # each pair of vehicles once; x @ D gives x_i - x_j exactly (D holds +1, -1, 0)
+        D = _pair_difference(N)
+        near = _in_reach([x @ D for x in xp], [x @ D for x in xv], vehicle_distance, params)
+        cand |= (near.astype(float) @ np.abs(D.T)) > 0
     rows = np.flatnonzero(cand.reshape(-1))
     if rows.size == 0:
         return a, active, side
@@ -207,13 +207,15 @@ def _in_reach(dq, dv, d, params: NSBParams) -> np.ndarray:
     return s2 < rhs
 
 
-def _pair_incidence(N: int) -> np.ndarray:
-    """(pairs, N) matrix with a 1 where vehicle n belongs to pair (i < j)."""
+@functools.lru_cache(maxsize=16)
+def _pair_difference(N: int) -> np.ndarray:
+    """(N, pairs) matrix: column (i < j) is +1 at i and -1 at j."""
     I, J = np.triu_indices(N, 1)
-    M = np.zeros((len(I), N))
-    M[np.arange(len(I)), I] = 1.0
-    M[np.arange(len(I)), J] = 1.0
-    return M
+    D = np.zeros((N, len(I)))
+    D[I, np.arange(len(I))] = 1.0
+    D[J, np.arange(len(I))] = -1.0
+    D.setflags(write=False)
+    return D
 
 
 def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
