@@ -191,18 +191,23 @@ class BatchCore:
         Clearances are surface to surface (vehicles are discs of ``vehicle_radius``); ``inf``
         where there is nothing to be near. Negative means contact.
         """
-        rv, p = self.scenario.vehicle_radius, self.p
-        x = [p[:, :, a] for a in range(self.m)]
-        obs = np.full((self.B, self.N), np.inf)
+        rv, p, B, N, m = self.scenario.vehicle_radius, self.p, self.B, self.N, self.m
+        obs = np.full((B, N), np.inf)
         if self.K:
             op, _, pres = self.obstacles()
-            for k in range(self.K):  # one obstacle at a time: (B, N) arrays only
-                d = np.sqrt(sum((x[a] - op[:, k, a:a + 1]) ** 2 for a in range(self.m))) - rv
-                d -= self.obs_radius[:, k:k + 1]
-                np.minimum(obs, np.where(pres[:, k:k + 1], d, np.inf), out=obs)
-        best = np.full((self.B, self.N), np.inf)
-        for j in range(self.N if self.N > 1 else 0):  # squared distances to vehicle j
-            d2 = sum((x[a] - x[a][:, j:j + 1]) ** 2 for a in range(self.m))
+            d2 = _sq_norm(p[:, :, None, :] - op[:, None, :, :])                        # (B, N, K)
+            d = np.sqrt(d2) - self.obs_radius[:, None, :] - rv
+            obs = np.where(pres[:, None, :], d, np.inf).min(axis=2)
+        if N < 2:
+            return obs, np.full((B, N), np.inf)
+        if B * N <= 512:  # small batches: one broadcast, few calls
+            d2 = _sq_norm(p[:, :, None, :] - p[:, None, :, :]) + self._self_inf
+            return obs, np.sqrt(d2.min(axis=2)) - 2 * rv
+        # large batches: one vehicle at a time keeps the temporaries at (B, N)
+        x = [p[:, :, a] for a in range(m)]
+        best = np.full((B, N), np.inf)
+        for j in range(N):
+            d2 = sum((x[a] - x[a][:, j:j + 1]) ** 2 for a in range(m))
             d2[:, j] = np.inf
             np.minimum(best, d2, out=best)
         return obs, np.sqrt(best) - 2 * rv

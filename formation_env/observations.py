@@ -82,35 +82,41 @@ class ObservationLayout:
     def build(self, p, v, p_d, v_d, obs_p, obs_v, obs_r, obs_present) -> np.ndarray:
         """Observations (B, N, dim) float32 from the arrays of :class:`~formation_env.core.BatchCore`."""
         B, N, m = p.shape
-        parts = [p - p_d, v, v - v_d]
-        if self.D:
-            rel = (p[:, self._nbr] - p[:, :, None]) - self._nbr_offset
-            rel_v = v[:, self._nbr] - v[:, :, None]
-            mask = np.broadcast_to(self._nbr_mask, (B, N, self.D))[..., None]
-            nb = np.concatenate([rel, rel_v, np.ones((B, N, self.D, 1))], axis=3) * mask
-            parts.append(nb.reshape(B, N, -1))
-        if self.k:
-            K = obs_p.shape[1]
+        D, k = self.D, self.k
+        out = np.zeros((B, N, self.dim), np.float32)       # written slice by slice: few calls
+        out[:, :, :m] = p - p_d
+        out[:, :, m:2 * m] = v
+        out[:, :, 2 * m:3 * m] = v - v_d
+        col = 3 * m
+        if D:
+            nb = out[:, :, col:col + D * (2 * m + 1)].reshape(B, N, D, 2 * m + 1)
+            mask = self._nbr_mask[..., None]
+            nb[..., :m] = np.where(mask, p[:, self._nbr] - p[:, :, None] - self._nbr_offset, 0.0)
+            nb[..., m:2 * m] = np.where(mask, v[:, self._nbr] - v[:, :, None], 0.0)
+            nb[..., 2 * m] = self._nbr_mask
+            col += D * (2 * m + 1)
+        K = obs_p.shape[1]
+        kk = min(k, K)
+        if kk:
             rel_o = obs_p[:, None] - p[:, :, None]                              # (B, N, K, m)
-            surface = np.linalg.norm(rel_o, axis=-1) - obs_r[:, None]
+            surface = np.sqrt(np.sum(rel_o * rel_o, axis=-1)) - obs_r[:, None]
             seen = obs_present[:, None] & (surface <= self.sensing_range)
-            key = np.where(seen, surface, np.inf)
-            order = np.argsort(key, axis=2, kind="stable")[:, :, : self.k]     # nearest first
-            kk = min(self.k, K)
-            ob = np.zeros((B, N, self.k, 2 * m + 2))
-            if kk:
-                idx = order[:, :, :kk]
-                take = lambda x: np.take_along_axis(x, idx[..., None], axis=2)  # noqa: E731
-                vis = np.take_along_axis(seen, idx, axis=2)[..., None]
-                rel_v = obs_v[:, None] - v[:, :, None]
-                radius = np.broadcast_to(obs_r[:, None, :, None], (B, N, K, 1))
-                ob[:, :, :kk] = np.concatenate([take(rel_o), take(rel_v), take(radius),
-                                                np.ones((B, N, kk, 1))], axis=3) * vis
-            parts.append(ob.reshape(B, N, -1))
+            rel_v = obs_v[:, None] - v[:, :, None]
+            radius = np.broadcast_to(obs_r[:, None, :], (B, N, K))
+            if K > 1:  # nearest first
+                order = np.argsort(np.where(seen, surface, np.inf), axis=2, kind="stable")[:, :, :kk]
+                bi, ni = np.arange(B)[:, None, None], np.arange(N)[None, :, None]
+                rel_o, rel_v = rel_o[bi, ni, order], rel_v[bi, ni, order]
+                radius, seen = radius[bi, ni, order], seen[bi, ni, order]
+            ob = out[:, :, col:col + k * (2 * m + 2)].reshape(B, N, k, 2 * m + 2)
+            vis = seen[..., None]
+            ob[:, :, :kk, :m] = np.where(vis, rel_o, 0.0)
+            ob[:, :, :kk, m:2 * m] = np.where(vis, rel_v, 0.0)
+            ob[:, :, :kk, 2 * m] = np.where(seen, radius, 0.0)
+            ob[:, :, :kk, 2 * m + 1] = seen
+        col += k * (2 * m + 2)
         lead = self.formation.leader
-        track = np.zeros((B, N, 2 * m))
-        track[:, lead] = np.concatenate([p[:, lead] - p_d[:, lead], v[:, lead] - v_d[:, lead]], axis=1)
-        is_leader = np.zeros((B, N, 1))
-        is_leader[:, lead] = 1.0
-        parts += [track, is_leader]
-        return np.concatenate(parts, axis=2).astype(np.float32)
+        out[:, lead, col:col + m] = p[:, lead] - p_d[:, lead]
+        out[:, lead, col + m:col + 2 * m] = v[:, lead] - v_d[:, lead]
+        out[:, lead, -1] = 1.0
+        return out
