@@ -152,7 +152,13 @@ class Episodes:
         if self.with_reference:
             out = self.reference.act(c.state())
             new["reference_action"], new["nsb_active"] = out.u, out.nsb_active
-        if not self.infos:
-            self.infos = {k: np.array(v, copy=True) for k, v in new.items()}
-        for k, v in new.items():
-            self.infos[k][rows] = v[rows]
+        if len(rows) == c.B or not self.infos:  # fresh arrays every step: callers may keep them
+            self.infos = new
+        else:
+            self.infos = {k: np.where(_col(np.isin(np.arange(c.B), rows), v), v, self.infos[k])
+                          for k, v in new.items()}
+
+
+def _col(mask: np.ndarray, like: np.ndarray) -> np.ndarray:
+    """A (B,) mask shaped to broadcast against an array with a leading batch axis."""
+    return mask.reshape(mask.shape + (1,) * (like.ndim - 1))

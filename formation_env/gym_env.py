@@ -33,7 +33,7 @@ def check_action_mode(action_mode: str) -> bool:
 
 def team_info(infos: dict[str, np.ndarray], row) -> dict:
     """The infos of one row as plain per-vehicle arrays."""
-    return {k: v[row].copy() for k, v in infos.items()}
+    return {k: v[row] for k, v in infos.items()}  # fresh arrays every step
 
 
 class FormationEnv(gym.Env):

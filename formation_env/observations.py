@@ -102,8 +102,9 @@ class ObservationLayout:
             surface = np.sqrt(np.sum(rel_o * rel_o, axis=-1)) - obs_r[:, None]
             seen = obs_present[:, None] & (surface <= self.sensing_range)
             rel_v = obs_v[:, None] - v[:, :, None]
-            radius = np.broadcast_to(obs_r[:, None, :], (B, N, K))
+            radius = obs_r[:, None, :]
             if K > 1:  # nearest first
+                radius = np.broadcast_to(radius, (B, N, K))
                 order = np.argsort(np.where(seen, surface, np.inf), axis=2, kind="stable")[:, :, :kk]
                 bi, ni = np.arange(B)[:, None, None], np.arange(N)[None, :, None]
                 rel_o, rel_v = rel_o[bi, ni, order], rel_v[bi, ni, order]

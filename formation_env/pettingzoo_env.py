@@ -38,6 +38,7 @@ class FormationParallelEnv(ParallelEnv):
         order = [f.leader] + [i for i in range(f.n_vehicles) if i != f.leader]
         self._index = {f"vehicle_{i}": i for i in order}
         self.possible_agents = [f"vehicle_{i}" for i in order]
+        self._by_index = [f"vehicle_{i}" for i in range(f.n_vehicles)]
         self.agents: list[str] = []
         dim = self._ep.obs_layout.dim
         self._obs_space = spaces.Box(-np.inf, np.inf, (dim,), np.float32)
@@ -80,17 +81,22 @@ class FormationParallelEnv(ParallelEnv):
             raise InvalidArgumentError(f"actions must name every live agent once: missing {missing}, "
                                        f"unknown {unknown}")
         m = self.scenario.formation.dim
-        u = np.zeros((1, len(self.possible_agents), m))
-        for agent, act in actions.items():
-            arr = np.asarray(act, dtype=np.float64)
-            if arr.shape != (m,):
-                raise ShapeError(f"action of {agent} must have shape ({m},), got {arr.shape}")
-            u[0, self._index[agent]] = arr
-        rewards, terminated, truncated = self._ep.step(u)
+        try:  # one call for the usual case; the loop below names a bad action
+            u = np.array([actions[a] for a in self._by_index], dtype=np.float64)
+        except (ValueError, TypeError):
+            u = None
+        if u is None or u.shape != (len(self._by_index), m):
+            for agent, act in actions.items():
+                shape = np.shape(act)
+                if shape != (m,):
+                    raise ShapeError(f"action of {agent} must have shape ({m},), got {shape}")
+            raise TypeError("actions must be arrays of real numbers")
+        rewards, terminated, truncated = self._ep.step(u[None])
         obs, infos = self._observations(), self._infos()
-        rew = {a: float(rewards[0, self._index[a]]) for a in self.agents}
-        term = {a: bool(terminated[0]) for a in self.agents}
-        trunc = {a: bool(truncated[0]) for a in self.agents}
+        r = rewards[0].tolist()
+        rew = {a: r[self._index[a]] for a in self.agents}
+        term = dict.fromkeys(self.agents, bool(terminated[0]))
+        trunc = dict.fromkeys(self.agents, bool(truncated[0]))
         if terminated[0] or truncated[0]:
             self.agents = []
         if self.render_mode == "human":
@@ -113,12 +119,13 @@ class FormationParallelEnv(ParallelEnv):
         return {a: obs[self._index[a]] for a in self.agents}
 
     def _infos(self) -> dict:
-        inf = self._ep.infos
-        out = {}
-        for a in self.agents:
-            i = self._index[a]
-            out[a] = {k: (v[0, i].copy() if v.ndim == 3 else v[0, i].item()) for k, v in inf.items()}
-        return out
+        # one tolist() per key instead of one item() per agent and key
+        keys, cols = [], []
+        for key, arr in self._ep.infos.items():
+            row = arr[0]
+            keys.append(key)
+            cols.append(row.tolist() if row.ndim == 1 else list(row))  # fresh arrays every step
+        return {a: dict(zip(keys, [c[self._index[a]] for c in cols], strict=True)) for a in self.agents}
 
 
 def parallel_env(scenario, **kwargs) -> FormationParallelEnv:

@@ -201,7 +201,7 @@ class Scenario:
         """Desired slots ``p_d (..., N, m)``, velocities ``v_d (..., N, m)``, ``a_ref (..., m)``."""
         p, v, a = self.reference(t)
         off = self.formation.offsets
-        return p[..., None, :] + off, np.broadcast_to(v[..., None, :], p.shape[:-1] + off.shape).copy(), a
+        return p[..., None, :] + off, v[..., None, :] + np.zeros_like(off), a
 
     def realize(self, rng: np.random.Generator) -> Scenario:
         """This scenario with its random parts drawn from ``rng`` (itself if none)."""

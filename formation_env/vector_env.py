@@ -88,7 +88,7 @@ class FormationVectorEnv(VectorEnv):
         return self._ep.state(), team, terminated, truncated, infos
 
     def _infos(self) -> dict:
-        out = {k: v.copy() for k, v in self._ep.infos.items()}
+        out = dict(self._ep.infos)  # fresh arrays every step
         for k in list(out):
             out["_" + k] = np.ones(self.num_envs, bool)
         return out
