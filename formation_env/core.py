@@ -71,6 +71,7 @@ class BatchCore:
         deg = max((len(x) for x in inc), default=0)
         self._incident = np.array([x + [len(f.edges)] * (deg - len(x)) for x in inc], dtype=int).reshape(N, deg)
         self._lam = np.append(np.array(f.running_weights, dtype=float), 0.0)           # (q + 1,)
+        self._inc_T = np.ascontiguousarray(f.incidence.T)                              # (q, N)
         self._self_inf = np.where(np.eye(N, dtype=bool), np.inf, 0.0)                  # (N, N)
         self._version = 0
         self._cache_version = -1
@@ -108,11 +109,22 @@ class BatchCore:
         """Time of every row [s]: ``steps * dt`` (exact multiples, as in :func:`simulate`)."""
         return self.steps * self.scenario.dt
 
+    def _desired_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The reference at every step of an episode, computed once (it depends on time only)."""
+        n = self.max_episode_steps + 1
+        if getattr(self, "_table", None) is None or len(self._table[0]) < n:
+            self._table = self.scenario.desired(np.arange(n) * self.scenario.dt)
+        return self._table
+
     def _derived(self) -> tuple:
         """Everything that follows from the time alone, computed once per step."""
         if self._cache_version != self._version:
             t = self.t
-            p_d, v_d, a_ref = self.scenario.desired(t)
+            if self.steps.max() < self.max_episode_steps + 1:
+                p_tab, v_tab, a_tab = self._desired_table()
+                p_d, v_d, a_ref = p_tab[self.steps], v_tab[self.steps], a_tab[self.steps]
+            else:  # stepped past the episode length (allowed; truncation is the caller's)
+                p_d, v_d, a_ref = self.scenario.desired(t)
             pos = self.obs_center + self.obs_velocity * t[:, None, None]
             self._cache = (p_d, v_d, a_ref, pos, t[:, None] >= self.obs_appear)
             self._cache_version = self._version
@@ -168,18 +180,26 @@ class BatchCore:
         """
         p_d, v_d, _ = self.desired()
         ep, ev = self.p - p_d, self.v - v_d
-        # np.take and sums axis by axis: much faster than fancy indexing and reductions over
-        # the short trailing axis m
-        dp = np.take(ep, self._heads, axis=1) - np.take(ep, self._tails, axis=1)
-        dv = np.take(ev, self._heads, axis=1) - np.take(ev, self._tails, axis=1)
+        # per-edge errors e_head - e_tail: as a product with the incidence matrix for small
+        # batches (exact: its entries are +1, -1 and 0), by gathers for large ones
+        if self.B <= 64:
+            dq = self._inc_T @ np.concatenate([ep, ev], axis=2)                      # (B, q, 2m)
+            sq_edges = np.sum(dq * dq, axis=2)
+        else:
+            dp = np.take(ep, self._heads, axis=1) - np.take(ep, self._tails, axis=1)
+            dv = np.take(ev, self._heads, axis=1) - np.take(ev, self._tails, axis=1)
+            sq_edges = _sq_norm(np.concatenate([dp, dv], axis=2))
         sq = np.zeros((self.B, len(self._lam)))
-        sq[:, :-1] = _sq_norm(dp) + _sq_norm(dv)
+        sq[:, :-1] = sq_edges
         per = np.take(sq * self._lam, self._incident, axis=1)                       # (B, N, deg)
-        # summed slice by slice: @, einsum and axis reductions may add in an order that depends
-        # on B, and every row must come out bit for bit the same whatever the batch size
-        formation = np.zeros((self.B, self.N))
-        for j in range(per.shape[2]):
-            formation += per[:, :, j]
+        # the same order of additions for every batch size: short axes (< 8) are summed in
+        # order by numpy; longer ones (pairwise) slice by slice
+        if per.shape[2] < 8:
+            formation = per.sum(axis=2)
+        else:
+            formation = np.zeros((self.B, self.N))
+            for j in range(per.shape[2]):
+                formation += per[:, :, j]
         lead = self.scenario.formation.leader
         tracking = np.zeros_like(formation)
         tracking[:, lead] = self.scenario.leader_weight * (_sq_norm(ep[:, lead]) + _sq_norm(ev[:, lead]))

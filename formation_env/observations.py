@@ -57,7 +57,9 @@ class ObservationLayout:
             self._nbr[i, :len(n)] = n
             self._nbr_mask[i, :len(n)] = True
         off = formation.offsets
-        self._nbr_offset = np.where(self._nbr_mask[..., None], off[self._nbr] - off[:, None], 0.0)
+        rel_off = np.where(self._nbr_mask[..., None], off[self._nbr] - off[:, None], 0.0)
+        self._nbr_offset_pv = np.concatenate([rel_off, np.zeros_like(rel_off)], axis=2)   # (N, D, 2m)
+        self._nbr_mask_f = self._nbr_mask[..., None].astype(float)
 
     @property
     def dim(self) -> int:
@@ -88,32 +90,27 @@ class ObservationLayout:
         out[:, :, m:2 * m] = v
         out[:, :, 2 * m:3 * m] = v - v_d
         col = 3 * m
-        if D:
+        pv = np.concatenate([p, v], axis=2)                                     # (B, N, 2m)
+        if D:  # relative errors and velocities to the neighbours, padded entries zeroed
             nb = out[:, :, col:col + D * (2 * m + 1)].reshape(B, N, D, 2 * m + 1)
-            mask = self._nbr_mask[..., None]
-            nb[..., :m] = np.where(mask, p[:, self._nbr] - p[:, :, None] - self._nbr_offset, 0.0)
-            nb[..., m:2 * m] = np.where(mask, v[:, self._nbr] - v[:, :, None], 0.0)
+            nb[..., :2 * m] = (pv[:, self._nbr] - pv[:, :, None] - self._nbr_offset_pv) * self._nbr_mask_f
             nb[..., 2 * m] = self._nbr_mask
             col += D * (2 * m + 1)
         K = obs_p.shape[1]
         kk = min(k, K)
         if kk:
-            rel_o = obs_p[:, None] - p[:, :, None]                              # (B, N, K, m)
-            surface = np.sqrt(np.sum(rel_o * rel_o, axis=-1)) - obs_r[:, None]
+            rel = np.concatenate([obs_p, obs_v], axis=2)[:, None] - pv[:, :, None]   # (B, N, K, 2m)
+            surface = np.sqrt(np.sum(rel[..., :m] * rel[..., :m], axis=-1)) - obs_r[:, None]
             seen = obs_present[:, None] & (surface <= self.sensing_range)
-            rel_v = obs_v[:, None] - v[:, :, None]
             radius = obs_r[:, None, :]
             if K > 1:  # nearest first
-                radius = np.broadcast_to(radius, (B, N, K))
                 order = np.argsort(np.where(seen, surface, np.inf), axis=2, kind="stable")[:, :, :kk]
                 bi, ni = np.arange(B)[:, None, None], np.arange(N)[None, :, None]
-                rel_o, rel_v = rel_o[bi, ni, order], rel_v[bi, ni, order]
-                radius, seen = radius[bi, ni, order], seen[bi, ni, order]
+                rel = rel[bi, ni, order]
+                radius, seen = np.broadcast_to(radius, (B, N, K))[bi, ni, order], seen[bi, ni, order]
             ob = out[:, :, col:col + k * (2 * m + 2)].reshape(B, N, k, 2 * m + 2)
-            vis = seen[..., None]
-            ob[:, :, :kk, :m] = np.where(vis, rel_o, 0.0)
-            ob[:, :, :kk, m:2 * m] = np.where(vis, rel_v, 0.0)
-            ob[:, :, :kk, 2 * m] = np.where(seen, radius, 0.0)
+            ob[:, :, :kk, :2 * m] = rel * seen[..., None]
+            ob[:, :, :kk, 2 * m] = radius * seen
             ob[:, :, :kk, 2 * m + 1] = seen
         col += k * (2 * m + 2)
         lead = self.formation.leader

@@ -240,3 +240,47 @@ def test_formation_env_never_imports_torch_or_sb3():
             "sys.exit(repr(bad) if bad else 0)")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert run.returncode == 0, run.stdout + run.stderr
+
+
+def _observation_by_hand(lay, f, p, v, p_d, v_d, obs_p, obs_v, obs_r, present):
+    """The documented observation of every vehicle, one entry at a time (one row, B = 1)."""
+    N, m = p.shape
+    out = []
+    for i in range(N):
+        o = list(p[i] - p_d[i]) + list(v[i]) + list(v[i] - v_d[i])
+        nbrs = f.neighbours(i)
+        for j in range(lay.D):
+            if j < len(nbrs):
+                n = nbrs[j]
+                o += list((p[n] - p[i]) - (f.offsets[n] - f.offsets[i])) + list(v[n] - v[i]) + [1.0]
+            else:
+                o += [0.0] * (2 * m + 1)
+        seen = [(np.linalg.norm(obs_p[k] - p[i]) - obs_r[k], k) for k in range(len(obs_r))
+                if present[k] and np.linalg.norm(obs_p[k] - p[i]) - obs_r[k] <= lay.sensing_range]
+        seen.sort()
+        for j in range(lay.k):
+            if j < len(seen):
+                k = seen[j][1]
+                o += list(obs_p[k] - p[i]) + list(obs_v[k] - v[i]) + [obs_r[k], 1.0]
+            else:
+                o += [0.0] * (2 * m + 2)
+        o += list(p[i] - p_d[i]) + list(v[i] - v_d[i]) if i == f.leader else [0.0] * (2 * m)
+        out.append(o + [1.0 if i == f.leader else 0.0])
+    return np.array(out)
+
+
+@pytest.mark.parametrize("k", [1, 2, 5])
+def test_observations_match_a_hand_computation(k):
+    f = fe.triangle(3)
+    lay = fe.ObservationLayout(f, k_obstacles=k, sensing_range=2.5)
+    rng = np.random.default_rng(k)
+    B, N, K = 4, f.n_vehicles, 4
+    p = f.offsets + rng.normal(scale=0.3, size=(B, N, 2))
+    v, p_d, v_d = rng.normal(size=(B, N, 2)), f.offsets + rng.normal(scale=0.1, size=(B, N, 2)), np.ones((B, N, 2))
+    obs_p, obs_v = rng.uniform(-3, 3, size=(B, K, 2)), rng.normal(size=(B, K, 2))
+    obs_r, present = rng.uniform(0.2, 1.0, size=(B, K)), rng.random((B, K)) < 0.8
+    got = lay.build(p, v, p_d, v_d, obs_p, obs_v, obs_r, present)
+    assert got.dtype == np.float32 and got.shape == (B, N, lay.dim)
+    for b in range(B):
+        want = _observation_by_hand(lay, f, p[b], v[b], p_d[b], v_d[b], obs_p[b], obs_v[b], obs_r[b], present[b])
+        np.testing.assert_allclose(got[b], want, rtol=1e-6, atol=1e-6)
