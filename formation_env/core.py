@@ -76,6 +76,7 @@ class BatchCore:
         self._version = 0
         self._cache_version = -1
         self._cache: tuple = ()
+        self._table: tuple | None = None
 
     # ------------------------------------------------------------------ episodes
     def reset(self, rows=None, seeds=None, rngs=None) -> None:
@@ -111,17 +112,22 @@ class BatchCore:
 
     def _desired_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The reference at every step of an episode, computed once (it depends on time only)."""
-        n = self.max_episode_steps + 1
-        if getattr(self, "_table", None) is None or len(self._table[0]) < n:
-            self._table = self.scenario.desired(np.arange(n) * self.scenario.dt)
+        if self._table is None:
+            n = self.max_episode_steps + 1
+            self._table = tuple(np.ascontiguousarray(x) for x in self.scenario.desired(np.arange(n) * self.scenario.dt))
+            for x in self._table:
+                x.setflags(write=False)
         return self._table
 
     def _derived(self) -> tuple:
         """Everything that follows from the time alone, computed once per step."""
         if self._cache_version != self._version:
             t = self.t
-            if self.steps.max() < self.max_episode_steps + 1:
-                p_tab, v_tab, a_tab = self._desired_table()
+            p_tab, v_tab, a_tab = self._desired_table()
+            if self.B == 1 and self.steps[0] < len(p_tab):  # one row: plain indexing is cheaper
+                k = int(self.steps[0])
+                p_d, v_d, a_ref = p_tab[k:k + 1], v_tab[k:k + 1], a_tab[k:k + 1]
+            elif self.steps.max() < len(p_tab):
                 p_d, v_d, a_ref = p_tab[self.steps], v_tab[self.steps], a_tab[self.steps]
             else:  # stepped past the episode length (allowed; truncation is the caller's)
                 p_d, v_d, a_ref = self.scenario.desired(t)
