@@ -241,24 +241,62 @@ class FormationGame:
     def _axis(self) -> tuple[np.ndarray, ...]:
         return self.axis_matrices()
 
-    def riccati_rhs(self, H: np.ndarray, E: np.ndarray | None = None):
-        """Structured eq. 22 on the per-axis state (exploits A's and S_j's sparsity).
+    @functools.cached_property
+    def _rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """Which rows of each H_i can be non-zero, and where H_i's own velocity row sits.
 
-        ``H A`` moves position columns to velocity columns, ``A^T H`` likewise for rows,
-        and ``sum_j S_j H_j`` only gathers the velocity row of each ``H_j``: a right-hand
-        side costs ``N * 2N * N * 2N`` multiply-adds against ``3 N (2N)^3`` for the dense
-        products of :func:`riccati_rhs_dense`. With ``E`` given, also returns ``dE/ds`` of the transition
-        matrix whose value at s = T is F(T).
+        Only the block rows of player i and its neighbours (thesis Sec. 5.4; eq. 22 keeps
+        the others zero). Per player the per-axis rows of those vehicles, padded in pairs
+        to the largest count with the index n of an always-zero row.
         """
-        G = self._axis[3]
+        f = self.formation
+        N, n = f.n_vehicles, 2 * f.n_vehicles
+        blocks = [sorted({i, *f.neighbours(i)}) for i in range(N)]
+        R = 2 * max(len(b) for b in blocks)
+        idx = np.full((N, R), n)
+        own = np.zeros(N, dtype=int)
+        for i, b in enumerate(blocks):
+            rows = [r for j in b for r in (2 * j, 2 * j + 1)]
+            idx[i, :len(rows)] = rows
+            own[i] = rows.index(2 * i + 1)
+        return idx, own
+
+    def compress(self, H: np.ndarray) -> np.ndarray:
+        """(N, 2N, 2N) stack -> (N, R, 2N): only the rows that can be non-zero."""
+        idx, _ = self._rows
+        padded = np.concatenate([H, np.zeros((H.shape[0], 1, H.shape[2]))], axis=1)
+        return np.take_along_axis(padded, idx[:, :, None], axis=1)
+
+    def expand(self, Hc: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`compress` (the other rows are zero)."""
+        idx, _ = self._rows
+        N, n = Hc.shape[0], Hc.shape[2]
+        H = np.zeros((N, n + 1, n))
+        np.put_along_axis(H, idx[:, :, None], Hc, axis=1)
+        return H[:, :n]
+
+    @functools.cached_property
+    def _G_compressed(self) -> np.ndarray:
+        return self.compress(self._axis[3])
+
+    def riccati_rhs(self, Hc: np.ndarray, E: np.ndarray | None = None):
+        """Structured eq. 22 on the compressed per-axis stacks of :meth:`compress`.
+
+        ``H A`` moves position columns to velocity columns, ``A^T H`` position rows to
+        velocity rows (rows come in [position, velocity] pairs), and ``sum_j S_j H_j`` only
+        gathers the own velocity row of each ``H_j``: with R rows kept per player a
+        right-hand side costs ``N * R * N * 2N`` multiply-adds (``3 N (2N)^3`` for the dense
+        products of :func:`riccati_rhs_dense`). With ``E`` given, also returns ``dE/ds`` of
+        the transition matrix whose value at s = T is F(T).
+        """
+        _, own = self._rows
         rinv = 1.0 / np.array(self.control_weight)
-        HA = np.zeros_like(H)
-        HA[:, :, 1::2] = H[:, :, 0::2]
-        AtH = np.zeros_like(H)
-        AtH[:, 1::2, :] = H[:, 0::2, :]
-        idx = np.arange(H.shape[0])
-        Pv = H[idx, 2 * idx + 1, :] * rinv[:, None]  # (N, n): non-zero rows of P
-        dH = -HA - AtH - G + H[:, :, 1::2] @ Pv
+        HA = np.zeros_like(Hc)
+        HA[:, :, 1::2] = Hc[:, :, 0::2]
+        AtH = np.zeros_like(Hc)
+        AtH[:, 1::2, :] = Hc[:, 0::2, :]
+        Pv = Hc[np.arange(Hc.shape[0]), own, :] * rinv[:, None]  # (N, n): non-zero rows of P
+        dH = -HA - AtH - self._G_compressed + Hc[:, :, 1::2] @ Pv
         if E is None:
             return dH
         # closed loop A_cl = A - P; along reversed time dE/ds = -A_cl E  ->  E(T) = F(T)
@@ -287,7 +325,8 @@ class FormationGame:
 
     def _solve_uncached(self) -> GameSolution:
         Hf = self._axis[4]
-        H0, F, _ = integrate_riccati(self.riccati_rhs, Hf, self.horizon, extra0=np.eye(Hf.shape[1]))
+        H0c, F, _ = integrate_riccati(self.riccati_rhs, self.compress(Hf), self.horizon, extra0=np.eye(Hf.shape[1]))
+        H0 = self.expand(H0c)
         N = self.n_players
         gain = H0[np.arange(N), 2 * np.arange(N) + 1, :] / np.array(self.control_weight)[:, None]
         return GameSolution(H0=H0, gain_axis=gain, cond_F=float(np.linalg.cond(F)))

@@ -38,11 +38,17 @@ def test_lone_vehicle_is_finite_horizon_lqr_and_tends_to_care():
     assert errs[0] > 1e-3  # and short horizons really differ (the check can fail)
 
 
-def test_structured_rhs_equals_dense_rhs():
+def test_structured_rhs_equals_dense_rhs_and_keeps_the_row_pattern():
     game = FormationGame(triangle(3), 10.0)
     A, _, S, G, _ = game.axis_matrices()
-    H = np.random.default_rng(0).normal(size=G.shape)
-    np.testing.assert_allclose(game.riccati_rhs(H), riccati_rhs_dense(H, A, S, G), atol=1e-12)
+    Hc = np.random.default_rng(0).normal(size=game.compress(G).shape)
+    H = game.expand(Hc)                                  # random H_i with the thesis's zero rows
+    np.testing.assert_array_equal(game.compress(H), game.compress(game.expand(game.compress(H))))
+    dense = riccati_rhs_dense(H, A, S, G)
+    # eq. 22 keeps the block rows of non-neighbours zero (the thesis's claim) ...
+    np.testing.assert_array_equal(game.expand(game.compress(dense)), dense)
+    # ... and the compressed right-hand side is the dense one on the rows that are kept
+    np.testing.assert_allclose(game.expand(game.riccati_rhs(game.compress(H))), dense, atol=1e-12)
 
 
 def test_riccati_residual_along_the_solution():
