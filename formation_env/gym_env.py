@@ -70,8 +70,7 @@ class FormationEnv(gym.Env):
         return self._ep.state()[0], team_info(self._ep.infos, 0)
 
     def step(self, action):
-        rewards, terminated, truncated = self._ep.step(np.asarray(action)[None] if np.ndim(action) else action,
-                                                        residual=self.residual)
+        rewards, terminated, truncated = self._ep.step(np.asarray(action)[None], residual=self.residual)
         if self.render_mode == "human":
             self.render()
         info = team_info(self._ep.infos, 0)

@@ -97,7 +97,7 @@ class NashNSBBCPolicy:
                                   leader_terminal_weight=scenario.leader_terminal_weight,
                                   control_weight=scenario.control_weight)
         sol = self.game.solve()
-        self._K2T = np.ascontiguousarray(sol.gain_axis.T)   # (2N, N), per axis
+        self._K2 = sol.gain_axis                             # (N, 2N), per axis
         self.layout = StateLayout(f.n_vehicles, f.dim, scenario.n_obstacle_slots)
         if avoid == "leader":
             self._factor, self._margin = scenario.leader_safety_factor, scenario.leader_safety_margin
@@ -186,9 +186,10 @@ class NashNSBBCPolicy:
             e = e - shift
             a_ref = a_r
         B, N, m = e.shape[0], e.shape[1], e.shape[3]
-        # u_nash = a_ref - K e, as one product per axis: (B m, 2N) @ (2N, N)
-        Ke = (e.transpose(0, 3, 1, 2).reshape(B * m, 2 * N) @ self._K2T).reshape(B, m, N)
-        u_nash = a_ref[:, None, :] - Ke.transpose(0, 2, 1)
+        # u_nash = a_ref - K e per axis, as a stacked product (N, 2N) @ (B, 2N, m): every row is
+        # one small product of the same shape, so it comes out the same for any batch size (a
+        # single (B m, 2N) @ (2N, N) product does not)
+        u_nash = a_ref[:, None, :] - np.matmul(self._K2, e.reshape(B, 2 * N, m))
         nsb_active = np.zeros(u_nash.shape[:2], bool)
         u = u_nash
         if self.avoid == "all":

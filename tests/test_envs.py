@@ -62,7 +62,8 @@ def _run_single(sid, seed, actions, **kw):
 
 
 @pytest.mark.parametrize("sid,kw", [("Formation-RandomObstacles-v0", {}),
-                                    ("Formation-StaticObstacle-v0", {"terminate_on_collision": True})])
+                                    ("Formation-StaticObstacle-v0", {"terminate_on_collision": True}),
+                                    ("Formation-TwoObstaclesInLine-v0", {"action_mode": "residual"})])
 def test_vector_env_equals_single_envs_bit_for_bit(sid, kw):
     B, T = 3, 130
     envs = gym.make_vec(sid, num_envs=B, vectorization_mode="vector_entry_point", max_episode_steps=60, **kw)
@@ -284,3 +285,16 @@ def test_observations_match_a_hand_computation(k):
     for b in range(B):
         want = _observation_by_hand(lay, f, p[b], v[b], p_d[b], v_d[b], obs_p[b], obs_v[b], obs_r[b], present[b])
         np.testing.assert_allclose(got[b], want, rtol=1e-6, atol=1e-6)
+
+
+def test_three_dimensional_scenario_through_every_front_end():
+    sc = fe.Scenario(id="Formation-Test3D-v0", formation=fe.triangle(3, m=3),
+                     reference=fe.StraightLine((0, 0, 0), (1, 0, 0)),
+                     obstacles=(fe.Obstacle((12, 0.2, 0.1), 0.6),), duration=20.0)
+    parallel_api_test(fe.parallel_env(sc), num_cycles=30)
+    env = fe.FormationEnv(sc, render_mode="rgb_array")
+    check_env(env)
+    envs = fe.FormationVectorEnv(3, scenario=sc)
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (3, fe.StateLayout(6, 3, 1).dim)
+    assert envs.step(np.zeros((3, 6, 3), np.float32))[0].shape == obs.shape
