@@ -160,10 +160,12 @@ class BatchCore:
         want = (self.B, self.N, self.m)
         if arr.shape != want:
             raise ShapeError(f"{name} must have shape {want}, got {arr.shape}")
+        lim = self.scenario.u_max
+        if np.abs(arr).max() <= lim * (1 + 1e-6):  # one test for the usual case (NaN fails it too)
+            return arr
         if not np.all(np.isfinite(arr)):
             idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
             raise InvalidArgumentError(f"{name} contains {arr[idx]} at index {idx}; actions must be finite")
-        lim = self.scenario.u_max
         over = np.abs(arr) > lim * (1 + 1e-6)
         if over.any():
             idx = tuple(int(i) for i in np.argwhere(over)[0])
