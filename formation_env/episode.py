@@ -27,7 +27,7 @@ from ._validate import positive
 from .core import BatchCore
 from .errors import InvalidArgumentError, reject_unknown
 from .observations import ObservationLayout
-from .policy import AVOID_MODES, NashNSBBCPolicy
+from .policy import AVOID_MODES, NashNSBBCPolicy, batch_mask
 from .scenarios import Scenario, get_scenario
 
 
@@ -98,7 +98,6 @@ class Episodes:
         self.with_reference = bool(options.reference_info or need_reference)
         self.reference = NashNSBBCPolicy(self.scenario, avoid=options.reference_avoid) if self.with_reference \
             else None
-        self.done = np.zeros(num_envs, bool)
         self.infos: dict[str, np.ndarray] = {}
 
     # ------------------------------------------------------------------ views
@@ -115,7 +114,6 @@ class Episodes:
     def reset(self, rows=None, seeds=None, rngs=None) -> None:
         self.core.reset(rows, seeds, rngs)
         rows = np.arange(self.core.B) if rows is None else np.atleast_1d(rows)
-        self.done[rows] = False
         zero = np.zeros((self.core.B, self.core.N))
         self._update_infos(rows, {"formation": zero, "tracking": zero, "control": zero})
 
@@ -134,7 +132,6 @@ class Episodes:
             - opt.collision_penalty * contact
         terminated = contact.any(axis=1) if opt.terminate_on_collision else np.zeros(c.B, bool)
         truncated = (c.steps >= c.max_episode_steps) & ~terminated
-        self.done = terminated | truncated
         self._update_infos(np.arange(c.B), {k: dt * x for k, x in costs.items()}, u, obs_clear, veh_clear)
         return rewards, terminated, truncated
 
@@ -155,10 +152,5 @@ class Episodes:
         if len(rows) == c.B or not self.infos:  # fresh arrays every step: callers may keep them
             self.infos = new
         else:
-            self.infos = {k: np.where(_col(np.isin(np.arange(c.B), rows), v), v, self.infos[k])
-                          for k, v in new.items()}
-
-
-def _col(mask: np.ndarray, like: np.ndarray) -> np.ndarray:
-    """A (B,) mask shaped to broadcast against an array with a leading batch axis."""
-    return mask.reshape(mask.shape + (1,) * (like.ndim - 1))
+            chosen = np.isin(np.arange(c.B), rows)
+            self.infos = {k: np.where(batch_mask(chosen, v), v, self.infos[k]) for k, v in new.items()}

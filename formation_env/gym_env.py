@@ -31,6 +31,13 @@ def check_action_mode(action_mode: str) -> bool:
     return action_mode == "residual"
 
 
+def joint_spaces(episodes: Episodes) -> tuple[spaces.Box, spaces.Box]:
+    """Action (N, m) and observation (the global state) spaces of one joint-control env."""
+    sc, f = episodes.scenario, episodes.scenario.formation
+    return (spaces.Box(-sc.u_max, sc.u_max, (f.n_vehicles, f.dim), np.float32),
+            spaces.Box(-np.inf, np.inf, (episodes.core.layout.dim,), np.float64))
+
+
 def team_info(infos: dict[str, np.ndarray], row) -> dict:
     """The infos of one row as plain per-vehicle arrays."""
     return {k: v[row] for k, v in infos.items()}  # fresh arrays every step
@@ -60,9 +67,7 @@ class FormationEnv(gym.Env):
         self.metadata = dict(self.metadata, render_fps=round(1.0 / sc.dt))
         self._renderer = LazyRenderer(sc, render_mode, self.metadata["render_fps"])  # checks the mode
         self.render_mode = render_mode
-        f = sc.formation
-        self.action_space = spaces.Box(-sc.u_max, sc.u_max, (f.n_vehicles, f.dim), np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (self._ep.core.layout.dim,), np.float64)
+        self.action_space, self.observation_space = joint_spaces(self._ep)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

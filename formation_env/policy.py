@@ -143,7 +143,7 @@ class NashNSBBCPolicy:
         restart = t < mem["t"]
         advance = t > mem["t"]
         if restart.any():
-            new = {k: np.where(_col(restart, v), fresh[k], v) for k, v in mem.items()}
+            new = {k: np.where(batch_mask(restart, v), fresh[k], v) for k, v in mem.items()}
         else:
             new = dict(mem)
         adv = advance & ~restart & np.isfinite(new["t"])
@@ -161,7 +161,7 @@ class NashNSBBCPolicy:
             new["dp"] = np.where(adv[:, None], dp, new["dp"])
             new["dv"] = np.where(adv[:, None], dv, new["dv"])
         for key in ("active", "side", "ref_active", "ref_side"):
-            new[key + "_in"] = np.where(_col(adv, new[key + "_in"]), new[key + "_out"], new[key + "_in"])
+            new[key + "_in"] = np.where(batch_mask(adv, new[key + "_in"]), new[key + "_out"], new[key + "_in"])
         new["t"] = t.copy()
         return new
 
@@ -210,6 +210,6 @@ class NashNSBBCPolicy:
         return PolicyStep(u=u, u_nash=u_nash, nsb_active=nsb_active, saturated=saturated)
 
 
-def _col(mask: np.ndarray, like: np.ndarray) -> np.ndarray:
-    """Broadcast a (B,) mask against an array with a leading batch axis."""
+def batch_mask(mask: np.ndarray, like: np.ndarray) -> np.ndarray:
+    """A (B,) mask shaped to broadcast against an array with a leading batch axis."""
     return mask.reshape(mask.shape + (1,) * (np.ndim(like) - 1))

@@ -13,12 +13,11 @@ reproduces a single env reset with that seed, bit for bit.
 from __future__ import annotations
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .episode import Episodes, make_options
-from .gym_env import check_action_mode
+from .gym_env import check_action_mode, joint_spaces
 from .rendering import RENDER_MODES, LazyRenderer
 
 
@@ -49,9 +48,7 @@ class FormationVectorEnv(VectorEnv):
         self.metadata = dict(self.metadata, render_fps=round(1.0 / sc.dt))
         self._renderer = LazyRenderer(sc, render_mode, self.metadata["render_fps"])  # checks the mode
         self.render_mode = render_mode
-        f = sc.formation
-        self.single_action_space = spaces.Box(-sc.u_max, sc.u_max, (f.n_vehicles, f.dim), np.float32)
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, (self._ep.core.layout.dim,), np.float64)
+        self.single_action_space, self.single_observation_space = joint_spaces(self._ep)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, bool)
