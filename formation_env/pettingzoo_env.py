@@ -75,9 +75,9 @@ class FormationParallelEnv(ParallelEnv):
             raise InvalidArgumentError("the episode is over (no live agents); call reset() first")
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")
-        unknown = sorted(set(actions) - set(self.agents))
-        missing = sorted(set(self.agents) - set(actions))
-        if unknown or missing:
+        if len(actions) != len(self.agents) or not all(a in actions for a in self._by_index):
+            unknown = sorted(set(actions) - set(self.agents))
+            missing = sorted(set(self.agents) - set(actions))
             raise InvalidArgumentError(f"actions must name every live agent once: missing {missing}, "
                                        f"unknown {unknown}")
         m = self.scenario.formation.dim
@@ -119,13 +119,11 @@ class FormationParallelEnv(ParallelEnv):
         return {a: obs[self._index[a]] for a in self.agents}
 
     def _infos(self) -> dict:
-        # one tolist() per key instead of one item() per agent and key
-        keys, cols = [], []
-        for key, arr in self._ep.infos.items():
-            row = arr[0]
-            keys.append(key)
-            cols.append(row.tolist() if row.ndim == 1 else list(row))  # fresh arrays every step
-        return {a: dict(zip(keys, [c[self._index[a]] for c in cols], strict=True)) for a in self.agents}
+        # one tolist() per key and one transposition, not one item() per agent and key
+        keys = list(self._ep.infos)
+        cols = [arr[0].tolist() if arr.ndim == 2 else list(arr[0]) for arr in self._ep.infos.values()]
+        per_vehicle = [dict(zip(keys, vals, strict=True)) for vals in zip(*cols, strict=True)]
+        return {a: per_vehicle[self._index[a]] for a in self.agents}
 
 
 def parallel_env(scenario, **kwargs) -> FormationParallelEnv:
