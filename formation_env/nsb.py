@@ -155,40 +155,54 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
     side = np.zeros((B, N, K + V))
     if K + V == 0:
         return a, active, side
-    # prefilter: only the vehicles with a pair in reach (sigma < reach (1 + h), the zone test
-    # below) or an active task go through the full computation; computed axis by axis
-    cand = active_prev.any(axis=2)
+    # prefilter: a (vehicle, obstacle) pair goes through the full computation only if it is in
+    # reach (sigma < reach (1 + h): the zone test below) or its task was active; computed axis
+    # by axis. Every other pair is certainly inactive, so dropping it changes nothing.
+    pair = active_prev.copy()
     xp = [np.ascontiguousarray(p[:, :, i]) for i in range(m)]
     xv = [np.ascontiguousarray(v[:, :, i]) for i in range(m)]
     if K:
         near = _in_reach([x[:, :, None] - obs_p[:, None, :, i] for i, x in enumerate(xp)],
                          [x[:, :, None] - obs_v[:, None, :, i] for i, x in enumerate(xv)],
                          safety_radius[:, None, :], params)
-        cand |= (near & obs_present[:, None, :]).any(axis=2)
+        pair[:, :, :K] |= near & obs_present[:, None, :]
     if V:  # each pair of vehicles once; x @ D gives x_i - x_j exactly (D holds +1, -1, 0)
         D = _pair_difference(N)
         near = _in_reach([x @ D for x in xp], [x @ D for x in xv], vehicle_distance, params)
-        cand |= (near.astype(float) @ np.abs(D.T)) > 0
-    rows = np.flatnonzero(cand.reshape(-1))
+        if near.any():
+            I, J = np.triu_indices(N, 1)
+            pair[:, I, K + J] |= near
+            pair[:, J, K + I] |= near
+    flat_pair = pair.reshape(B * N, K + V)
+    rows = np.flatnonzero(flat_pair.any(axis=1))
     if rows.size == 0:
         return a, active, side
     b, i = rows // N, rows % N
-    ob_p, ob_v = obs_p[b], obs_v[b]
+    # the candidate tasks of each row first, padded to the largest count (padding absent)
+    cm = flat_pair[rows]
+    kc = int(cm.sum(axis=1).max())
+    slot = np.argsort(~cm, axis=1, kind="stable")[:, :kc]                         # (R, kc)
+    valid = np.take_along_axis(cm, slot, axis=1)
+    ob_p = np.concatenate([obs_p[b], p[b]], axis=1) if V else obs_p[b]
+    ob_v = np.concatenate([obs_v[b], v[b]], axis=1) if V else obs_v[b]
     pres = np.broadcast_to(obs_present[b], (rows.size, K))
     d = safety_radius[b]
     if V:
-        ob_p = np.concatenate([ob_p, p[b]], axis=1)
-        ob_v = np.concatenate([ob_v, v[b]], axis=1)
         pres = np.concatenate([pres, ~np.eye(N, dtype=bool)[i]], axis=1)
         d = np.concatenate([d, np.full((rows.size, N), float(vehicle_distance))], axis=1)
-    hard = np.arange(K + V) < K
+    take = lambda x: np.take_along_axis(x, slot.reshape(slot.shape + (1,) * (x.ndim - 2)), axis=1)  # noqa: E731
+    hard = slot < K
     out, act, sd = _nsb_rows(p.reshape(B * N, m)[rows], v.reshape(B * N, m)[rows],
-                             u_nom.reshape(B * N, m)[rows], ob_p, ob_v, pres, d,
-                             active_prev.reshape(B * N, K + V)[rows], side_prev.reshape(B * N, K + V)[rows],
+                             u_nom.reshape(B * N, m)[rows], take(ob_p), take(ob_v), take(pres) & valid, take(d),
+                             take(active_prev.reshape(B * N, K + V)[rows]), take(side_prev.reshape(B * N, K + V)[rows]),
                              params, hard)
     a.reshape(B * N, m)[rows] = out
-    active.reshape(B * N, K + V)[rows] = act
-    side.reshape(B * N, K + V)[rows] = sd
+    full_act = np.zeros((rows.size, K + V), bool)
+    full_side = np.zeros((rows.size, K + V))
+    np.put_along_axis(full_act, slot, act & valid, axis=1)
+    np.put_along_axis(full_side, slot, np.where(valid, sd, 0.0), axis=1)
+    active.reshape(B * N, K + V)[rows] = full_act
+    side.reshape(B * N, K + V)[rows] = full_side
     return a, active, side
 
 
@@ -230,7 +244,8 @@ def _nsb_rows(p, v, u_nom, obs_p, obs_v, present, d, active_prev, side_prev, par
     """The NSB command of R vehicles (rows) against their K obstacles.
 
     ``p, v, u_nom``: (R, m); ``obs_p, obs_v``: (R, K, m); ``present, d, active_prev,
-    side_prev``: (R, K). Returns the command (R, m), active (R, K) and side (R, K).
+    side_prev, hard``: (R, K) (``hard``: a real obstacle, not another vehicle). Returns the
+    command (R, m), active (R, K) and side (R, K).
     """
     R, K = present.shape
     q = p[:, None, :] - obs_p                                       # (R, K, m)
@@ -263,7 +278,7 @@ def _nsb_rows(p, v, u_nom, obs_p, obs_v, present, d, active_prev, side_prev, par
         return out, act, sd
     sub = lambda x: x[busy]  # noqa: E731
     a_busy, act_busy, sd_busy = _resolve(sub(u_nom), sub(act), sub(zone), sub(r_hat), sub(tangent),
-                                         sub(required), sub(sigma) - sub(d), sub(sd), params, hard)
+                                         sub(required), sub(sigma) - sub(d), sub(sd), params, sub(hard))
     out[busy], act[busy], sd[busy] = a_busy, act_busy, sd_busy
     return out, act, sd
 
@@ -277,7 +292,6 @@ def _resolve(u, act, near, rh, tg, x, gap, sd, params: NSBParams, hard):
     r1, t1, x1 = rh[R, k1], tg[R, k1], x[R, k1]
     # every other hard obstacle in reach counts: one the nominal did not conflict with can
     # still be pushed into by the primary task
-    hard = np.ones(K, bool) if hard is None else np.asarray(hard, bool)
     others = (act | (near & hard)) & (np.arange(K) != k1[:, None])
     # between two obstacles, slide round the primary away from the nearest other one
     # (out of the wedge between them: the local minimum of stacked tasks)
