@@ -183,18 +183,22 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
     kc = int(cm.sum(axis=1).max())
     slot = np.argsort(~cm, axis=1, kind="stable")[:, :kc]                         # (R, kc)
     valid = np.take_along_axis(cm, slot, axis=1)
-    ob_p = np.concatenate([obs_p[b], p[b]], axis=1) if V else obs_p[b]
-    ob_v = np.concatenate([obs_v[b], v[b]], axis=1) if V else obs_v[b]
-    pres = np.broadcast_to(obs_present[b], (rows.size, K))
-    d = safety_radius[b]
-    if V:
-        pres = np.concatenate([pres, ~np.eye(N, dtype=bool)[i]], axis=1)
-        d = np.concatenate([d, np.full((rows.size, N), float(vehicle_distance))], axis=1)
-    take = lambda x: np.take_along_axis(x, slot.reshape(slot.shape + (1,) * (x.ndim - 2)), axis=1)  # noqa: E731
+    bb = b[:, None]
+    # gathered straight from per-batch tables (obstacles, then vehicles): no (R, K + V, m) copies
+    all_p = np.concatenate([obs_p, p], axis=1) if V else obs_p
+    all_v = np.concatenate([obs_v, v], axis=1) if V else obs_v
     hard = slot < K
+    k_obs = np.minimum(slot, K - 1) if K else slot
+    if K:
+        pres = np.where(hard, obs_present[bb, k_obs], slot - K != i[:, None])
+        d = np.where(hard, safety_radius[bb, k_obs], float(vehicle_distance or 0.0))
+    else:
+        pres, d = slot - K != i[:, None], np.full(slot.shape, float(vehicle_distance))
+    prev = active_prev.reshape(B * N, K + V)[rows]
+    prev_side = side_prev.reshape(B * N, K + V)[rows]
     out, act, sd = _nsb_rows(p.reshape(B * N, m)[rows], v.reshape(B * N, m)[rows],
-                             u_nom.reshape(B * N, m)[rows], take(ob_p), take(ob_v), take(pres) & valid, take(d),
-                             take(active_prev.reshape(B * N, K + V)[rows]), take(side_prev.reshape(B * N, K + V)[rows]),
+                             u_nom.reshape(B * N, m)[rows], all_p[bb, slot], all_v[bb, slot], pres & valid, d,
+                             np.take_along_axis(prev, slot, axis=1), np.take_along_axis(prev_side, slot, axis=1),
                              params, hard)
     a.reshape(B * N, m)[rows] = out
     full_act = np.zeros((rows.size, K + V), bool)
