@@ -143,3 +143,14 @@ def test_random_obstacles_keep_their_gap_and_are_avoided():
                 assert gap >= sc.random_obstacles.gap - 0.05
         # seed 6 once had a vehicle pushed into an obstacle by its neighbour's task
         assert res.metrics["obstacle_collisions"] == 0 and res.metrics["vehicle_collisions"] == 0, seed
+
+
+@pytest.mark.parametrize("sid", ["Formation-TwoObstaclesInLine-v0", "Formation-OncomingBigObstacle-v0"])
+def test_hysteresis_keeps_the_task_switch_from_chattering(sid):
+    def toggles(h):
+        res = run(sid, avoid="all", nsb=fe.NSBParams(hysteresis=h))
+        return np.abs(np.diff(res.nsb_active.astype(int), axis=0)).sum(axis=0)
+
+    with_band, without = toggles(0.2), toggles(0.0)
+    assert with_band.max() <= 10                   # at most 5 hand-overs per vehicle in 40 s
+    assert with_band.sum() < 0.75 * without.sum()  # the band removes a good share of them
