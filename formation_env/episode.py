@@ -126,13 +126,14 @@ class Episodes:
         costs = c.running_costs(u)
         c.step(u)
         obs_clear, veh_clear = c.clearances()
-        contact = (obs_clear < 0) | (veh_clear < 0)
+        self._update_infos(np.arange(c.B), {k: self.scenario.dt * x for k, x in costs.items()}, u,
+                           obs_clear, veh_clear)
+        contact = self.infos["obstacle_contact"] | self.infos["vehicle_contact"]
         dt = self.scenario.dt
         rewards = -dt * (costs["formation"] + costs["tracking"] + costs["control"]) \
             - opt.collision_penalty * contact
         terminated = contact.any(axis=1) if opt.terminate_on_collision else np.zeros(c.B, bool)
         truncated = (c.steps >= c.max_episode_steps) & ~terminated
-        self._update_infos(np.arange(c.B), {k: dt * x for k, x in costs.items()}, u, obs_clear, veh_clear)
         return rewards, terminated, truncated
 
     def _update_infos(self, rows, costs, applied=None, obs_clear=None, veh_clear=None) -> None:
