@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import obstacles as obstacle_arrays
 from .dynamics import step as zoh_step
 from .errors import InvalidArgumentError, ShapeError
-from .game import FormationGame
 from .scenarios import Scenario
 from .state import StateLayout
 
@@ -58,10 +58,7 @@ class BatchCore:
         self.rngs: list[np.random.Generator | None] = [None] * B
         #: each row's scenario with its random parts drawn (set by reset)
         self.realized: list[Scenario] = [scenario] * B
-        game = FormationGame(f, scenario.horizon, leader_weight=scenario.leader_weight,
-                             leader_terminal_weight=scenario.leader_terminal_weight,
-                             control_weight=scenario.control_weight)
-        self._r = np.array(game.control_weight)
+        self._r = scenario.control_weight                                               # R_ii = r I
         self._tails = np.array([e[0] for e in f.edges], dtype=int)
         self._heads = np.array([e[1] for e in f.edges], dtype=int)
         # e^T G_i e = sum over the edges k incident to i of lambda_k |e_head - e_tail|^2 (G_i is
@@ -97,11 +94,9 @@ class BatchCore:
             rng = self.rngs[row]
             sc = self.realized[row] = self.scenario.realize(rng)
             self.p[row], self.v[row] = sc.initial_state(rng)
-            for k, ob in enumerate(sc.obstacles):
-                self.obs_center[row, k] = ob.center
-                self.obs_velocity[row, k] = ob.velocity
-                self.obs_radius[row, k] = ob.radius
-                self.obs_appear[row, k] = ob.appear_time
+            arr = obstacle_arrays.stack(sc.obstacles, self.m)
+            self.obs_center[row], self.obs_velocity[row] = arr["center"], arr["velocity"]
+            self.obs_radius[row], self.obs_appear[row] = arr["radius"], arr["appear"]
             self.steps[row] = 0
         self._version += 1
 
@@ -131,8 +126,9 @@ class BatchCore:
                 p_d, v_d, a_ref = p_tab[self.steps], v_tab[self.steps], a_tab[self.steps]
             else:  # stepped past the episode length (allowed; truncation is the caller's)
                 p_d, v_d, a_ref = self.scenario.desired(t)
-            pos = self.obs_center + self.obs_velocity * t[:, None, None]
-            self._cache = (p_d, v_d, a_ref, pos, t[:, None] >= self.obs_appear)
+            pos, _, present = obstacle_arrays.at_time(
+                {"center": self.obs_center, "velocity": self.obs_velocity, "appear": self.obs_appear}, t)
+            self._cache = (p_d, v_d, a_ref, pos, present)
             self._cache_version = self._version
         return self._cache
 

@@ -119,17 +119,15 @@ class Episodes:
 
     def step(self, action, *, residual: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance every row; returns ``(rewards (B, N), terminated (B,), truncated (B,))``."""
-        c, opt = self.core, self.options
+        c, opt, dt = self.core, self.options, self.scenario.dt
         u = c.check_action(action, "residual action" if residual else "action")
         if residual:
             u = np.clip(self.infos["reference_action"] + u, -self.scenario.u_max, self.scenario.u_max)
         costs = c.running_costs(u)
         c.step(u)
         obs_clear, veh_clear = c.clearances()
-        self._update_infos(np.arange(c.B), {k: self.scenario.dt * x for k, x in costs.items()}, u,
-                           obs_clear, veh_clear)
+        self._update_infos(np.arange(c.B), {k: dt * x for k, x in costs.items()}, u, obs_clear, veh_clear)
         contact = self.infos["obstacle_contact"] | self.infos["vehicle_contact"]
-        dt = self.scenario.dt
         rewards = -dt * (costs["formation"] + costs["tracking"] + costs["control"]) \
             - opt.collision_penalty * contact
         terminated = contact.any(axis=1) if opt.terminate_on_collision else np.zeros(c.B, bool)

@@ -69,7 +69,11 @@ def stack(obstacles, m: int) -> dict[str, np.ndarray]:
 
 
 def at_time(arrays: dict[str, np.ndarray], t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Positions (..., K, m), velocities (..., K, m) and presence (..., K) at times t (...)."""
+    """Positions (..., K, m), velocities (..., K, m) and presence (..., K) at times t (...).
+
+    ``arrays`` as from :func:`stack` (shared by every time), or with a leading axis matching
+    t's (one set per batch row, as :class:`~formation_env.core.BatchCore` keeps them).
+    """
     t = np.asarray(t, dtype=float)
     pos = arrays["center"] + arrays["velocity"] * t[..., None, None]
     vel = np.broadcast_to(arrays["velocity"], pos.shape)
