@@ -76,6 +76,8 @@ def at_time(arrays: dict[str, np.ndarray], t) -> tuple[np.ndarray, np.ndarray, n
     """
     t = np.asarray(t, dtype=float)
     pos = arrays["center"] + arrays["velocity"] * t[..., None, None]
-    vel = np.broadcast_to(arrays["velocity"], pos.shape)
+    vel = arrays["velocity"]
+    if vel.shape != pos.shape:  # shared arrays, several times: one velocity view per time
+        vel = np.broadcast_to(vel, pos.shape)
     present = t[..., None] >= arrays["appear"]
     return pos, vel, present
