@@ -15,6 +15,7 @@ import numpy as np
 from . import obstacles as obstacle_arrays
 from .dynamics import step as zoh_step
 from .errors import InvalidArgumentError, ShapeError
+from .geometry import Geometry, geometry, sq_norm
 from .scenarios import Scenario
 from .state import StateLayout
 
@@ -59,8 +60,6 @@ class BatchCore:
         #: each row's scenario with its random parts drawn (set by reset)
         self.realized: list[Scenario] = [scenario] * B
         self._r = scenario.control_weight                                               # R_ii = r I
-        self._tails = np.array([e[0] for e in f.edges], dtype=int)
-        self._heads = np.array([e[1] for e in f.edges], dtype=int)
         # e^T G_i e = sum over the edges k incident to i of lambda_k |e_head - e_tail|^2 (G_i is
         # never formed): each player gathers its incident edges, padded to the largest degree
         # with a zero edge q
@@ -68,12 +67,20 @@ class BatchCore:
         deg = max((len(x) for x in inc), default=0)
         self._incident = np.array([x + [len(f.edges)] * (deg - len(x)) for x in inc], dtype=int).reshape(N, deg)
         self._lam = np.append(np.array(f.running_weights, dtype=float), 0.0)           # (q + 1,)
-        self._inc_T = np.ascontiguousarray(f.incidence.T)                              # (q, N)
+        # edge q (the padding) is a zero row of the incidence and a self-loop of vehicle 0
+        self._inc_T = np.vstack([f.incidence.T, np.zeros((1, N))])                     # (q + 1, N)
+        self._tails = np.array([e[0] for e in f.edges] + [0], dtype=int)
+        self._heads = np.array([e[1] for e in f.edges] + [0], dtype=int)
         self._self_inf = np.where(np.eye(N, dtype=bool), np.inf, 0.0)                  # (N, N)
         self._version = 0
         self._cache_version = -1
         self._cache: tuple = ()
+        self._geometry_version = -1
+        self._geometry: Geometry | None = None
+        self._lead_weight = np.zeros(N)                                                  # g at the leader
+        self._lead_weight[f.leader] = scenario.leader_weight
         self._table: tuple | None = None
+        self._obs_table: tuple | None = None
 
     # ------------------------------------------------------------------ episodes
     def reset(self, rows=None, seeds=None, rngs=None) -> None:
@@ -99,6 +106,7 @@ class BatchCore:
             self.obs_radius[row], self.obs_appear[row] = arr["radius"], arr["appear"]
             self.steps[row] = 0
         self._version += 1
+        self._obs_table = None
 
     @property
     def t(self) -> np.ndarray:
@@ -119,15 +127,19 @@ class BatchCore:
         if self._cache_version != self._version:
             t = self.t
             p_tab, v_tab, a_tab = self._desired_table()
-            if self.B == 1 and self.steps[0] < len(p_tab):  # one row: plain indexing is cheaper
+            arrays = {"center": self.obs_center, "velocity": self.obs_velocity, "appear": self.obs_appear}
+            if self.B == 1 and self.steps[0] < len(p_tab):  # one row: tables of the episode, plain indexing
                 k = int(self.steps[0])
                 p_d, v_d, a_ref = p_tab[k:k + 1], v_tab[k:k + 1], a_tab[k:k + 1]
-            elif self.steps.max() < len(p_tab):
-                p_d, v_d, a_ref = p_tab[self.steps], v_tab[self.steps], a_tab[self.steps]
-            else:  # stepped past the episode length (allowed; truncation is the caller's)
-                p_d, v_d, a_ref = self.scenario.desired(t)
-            pos, _, present = obstacle_arrays.at_time(
-                {"center": self.obs_center, "velocity": self.obs_velocity, "appear": self.obs_appear}, t)
+                if self._obs_table is None:  # the same products as at_time(t) below, for every step at once
+                    self._obs_table = obstacle_arrays.at_time(arrays, np.arange(len(p_tab))[:, None] * self.scenario.dt)
+                pos, present = self._obs_table[0][k], self._obs_table[2][k]
+            else:
+                if self.steps.max() < len(p_tab):
+                    p_d, v_d, a_ref = p_tab[self.steps], v_tab[self.steps], a_tab[self.steps]
+                else:  # stepped past the episode length (allowed; truncation is the caller's)
+                    p_d, v_d, a_ref = self.scenario.desired(t)
+                pos, _, present = obstacle_arrays.at_time(arrays, t)
             self._cache = (p_d, v_d, a_ref, pos, present)
             self._cache_version = self._version
         return self._cache
@@ -140,6 +152,15 @@ class BatchCore:
         """Obstacle positions, velocities (B, K, m) and presence (B, K) now. Read-only use."""
         d = self._derived()
         return d[3], self.obs_velocity, d[4]
+
+    def geometry(self) -> Geometry:
+        """Errors to the slots and obstacle distances of the current state, computed once per state."""
+        if self._geometry_version != self._version:
+            p_d, v_d, _ = self.desired()
+            self._geometry = geometry(self.p, self.v, p_d, v_d, self.obstacles()[0],
+                                      vehicle_distances=self.B * self.N <= 512)
+            self._geometry_version = self._version
+        return self._geometry
 
     def state(self) -> np.ndarray:
         """The global state of every row, (B, state_dim) float64 (see :mod:`formation_env.state`)."""
@@ -182,32 +203,24 @@ class BatchCore:
         ``formation + tracking = e^T G_i e`` (thesis eq. 14/18 in error coordinates; the
         tracking term is the leader's ``g |z_leader - z_ref|^2``), ``control = u_i^T R_ii u_i``.
         """
-        p_d, v_d, _ = self.desired()
-        ep, ev = self.p - p_d, self.v - v_d
+        err = self.geometry().err                                                  # (B, N, 2m)
         # per-edge errors e_head - e_tail: as a product with the incidence matrix for small
         # batches (exact: its entries are +1, -1 and 0), by gathers for large ones
         if self.B <= 64:
-            dq = self._inc_T @ np.concatenate([ep, ev], axis=2)                      # (B, q, 2m)
-            sq_edges = np.sum(dq * dq, axis=2)
+            dq = self._inc_T @ err                                                   # (B, q + 1, 2m)
         else:
-            dp = np.take(ep, self._heads, axis=1) - np.take(ep, self._tails, axis=1)
-            dv = np.take(ev, self._heads, axis=1) - np.take(ev, self._tails, axis=1)
-            sq_edges = _sq_norm(np.concatenate([dp, dv], axis=2))
-        sq = np.zeros((self.B, len(self._lam)))
-        sq[:, :-1] = sq_edges
-        per = np.take(sq * self._lam, self._incident, axis=1)                       # (B, N, deg)
+            dq = np.take(err, self._heads, axis=1) - np.take(err, self._tails, axis=1)
+        per = np.take(np.add.reduce(dq * dq, axis=2) * self._lam, self._incident, axis=1)   # (B, N, deg)
         # the same order of additions for every batch size: short axes (< 8) are summed in
         # order by numpy; longer ones (pairwise) slice by slice
         if per.shape[2] < 8:
-            formation = per.sum(axis=2)
+            formation = np.add.reduce(per, axis=2)
         else:
             formation = np.zeros((self.B, self.N))
             for j in range(per.shape[2]):
                 formation += per[:, :, j]
-        lead = self.scenario.formation.leader
-        tracking = np.zeros_like(formation)
-        tracking[:, lead] = self.scenario.leader_weight * (_sq_norm(ep[:, lead]) + _sq_norm(ev[:, lead]))
-        return {"formation": formation, "tracking": tracking, "control": self._r * _sq_norm(u)}
+        tracking = self._lead_weight * np.add.reduce(err * err, axis=2)                   # g |e_leader|^2
+        return {"formation": formation, "tracking": tracking, "control": self._r * sq_norm(u)}
 
     def clearances(self) -> tuple[np.ndarray, np.ndarray]:
         """Smallest clearance of every vehicle to a present obstacle and to another vehicle, (B, N).
@@ -216,17 +229,16 @@ class BatchCore:
         where there is nothing to be near. Negative means contact.
         """
         rv, p, B, N, m = self.scenario.vehicle_radius, self.p, self.B, self.N, self.m
-        obs = np.full((B, N), np.inf)
         if self.K:
-            op, _, pres = self.obstacles()
-            d2 = _sq_norm(p[:, :, None, :] - op[:, None, :, :])                        # (B, N, K)
-            d = np.sqrt(d2) - self.obs_radius[:, None, :] - rv
-            obs = np.where(pres[:, None, :], d, np.inf).min(axis=2)
+            d = self.geometry().obs_dist - self.obs_radius[:, None, :] - rv            # (B, N, K)
+            obs = np.minimum.reduce(np.where(self.obstacles()[2][:, None, :], d, np.inf), axis=2)
+        else:
+            obs = np.full((B, N), np.inf)
         if N < 2:
             return obs, np.full((B, N), np.inf)
-        if B * N <= 512:  # small batches: one broadcast, few calls
-            d2 = _sq_norm(p[:, :, None, :] - p[:, None, :, :]) + self._self_inf
-            return obs, np.sqrt(d2.min(axis=2)) - 2 * rv
+        g = self.geometry()
+        if g.veh_dist is not None:  # small batches: distances of the geometry, few calls
+            return obs, np.minimum.reduce(g.veh_dist + self._self_inf, axis=2) - 2 * rv
         # large batches: one vehicle at a time keeps the temporaries at (B, N)
         x = [p[:, :, a] for a in range(m)]
         best = np.full((B, N), np.inf)
@@ -238,12 +250,5 @@ class BatchCore:
 
     def slot_errors(self) -> np.ndarray:
         """Distance of every vehicle from its desired slot [m], (B, N)."""
-        return np.sqrt(_sq_norm(self.p - self.desired()[0]))
+        return np.sqrt(sq_norm(self.geometry().pos_err))
 
-
-def _sq_norm(x: np.ndarray) -> np.ndarray:
-    """Squared norm over the last (short) axis, written out: faster than a reduction over it."""
-    out = x[..., 0] * x[..., 0]
-    for a in range(1, x.shape[-1]):
-        out = out + x[..., a] * x[..., a]
-    return out

@@ -106,9 +106,8 @@ class Episodes:
 
     def local_observations(self) -> np.ndarray:
         c = self.core
-        p_d, v_d, _ = c.desired()
-        op, ov, pres = c.obstacles()
-        return self.obs_layout.build(c.p, c.v, p_d, v_d, op, ov, c.obs_radius, pres)
+        _, ov, pres = c.obstacles()
+        return self.obs_layout.from_geometry(c.geometry(), c.v, ov, c.obs_radius, pres)
 
     # ------------------------------------------------------------------ transitions
     def reset(self, rows=None, seeds=None, rngs=None) -> None:

@@ -28,6 +28,7 @@ import numpy as np
 from ._validate import positive
 from .errors import InvalidArgumentError
 from .formation import Formation
+from .geometry import Geometry, geometry
 
 
 class ObservationLayout:
@@ -56,10 +57,13 @@ class ObservationLayout:
         for i, n in enumerate(nbrs):
             self._nbr[i, :len(n)] = n
             self._nbr_mask[i, :len(n)] = True
-        off = formation.offsets
-        rel_off = np.where(self._nbr_mask[..., None], off[self._nbr] - off[:, None], 0.0)
-        self._nbr_offset_pv = np.concatenate([rel_off, np.zeros_like(rel_off)], axis=2)   # (N, D, 2m)
-        self._nbr_mask_f = self._nbr_mask[..., None].astype(float)
+        # neighbour differences e_j - e_i as one product with a +1/-1/0 matrix (exact, and the
+        # same in every row whatever the batch size); padded slots are zero rows
+        diff = np.zeros((N, self.D, N))
+        for i, n in enumerate(nbrs):
+            diff[i, np.arange(len(n)), n] = 1.0
+            diff[i, np.arange(len(n)), i] = -1.0
+        self._nbr_diff = diff.reshape(N * self.D, N)
 
     @property
     def dim(self) -> int:
@@ -82,25 +86,32 @@ class ObservationLayout:
         return out + ["is_leader"]
 
     def build(self, p, v, p_d, v_d, obs_p, obs_v, obs_r, obs_present) -> np.ndarray:
-        """Observations (B, N, dim) float32 from the arrays of :class:`~formation_env.core.BatchCore`."""
-        B, N, m = p.shape
-        D, k = self.D, self.k
+        """Observations (B, N, dim) float32 from the arrays of :class:`~formation_env.core.BatchCore`.
+
+        ``p_d`` and ``v_d`` are the slots of one reference, as the core's: ``p_d = p_ref + o``
+        and one ``v_d`` for every vehicle, so that neighbour terms are differences of errors.
+        """
+        return self.from_geometry(geometry(p, v, p_d, v_d, obs_p), v, obs_v, obs_r, obs_present)
+
+    def from_geometry(self, g: Geometry, v, obs_v, obs_r, obs_present) -> np.ndarray:
+        """:meth:`build` from a state's :class:`~formation_env.geometry.Geometry` (computed once per step)."""
+        B, N, m2 = g.err.shape
+        m, D, k = m2 // 2, self.D, self.k
         out = np.zeros((B, N, self.dim), np.float32)       # written slice by slice: few calls
-        out[:, :, :m] = p - p_d
+        out[:, :, :m] = g.pos_err
         out[:, :, m:2 * m] = v
-        out[:, :, 2 * m:3 * m] = v - v_d
+        out[:, :, 2 * m:3 * m] = g.vel_err
         col = 3 * m
-        pv = np.concatenate([p, v], axis=2)                                     # (B, N, 2m)
-        if D:  # relative errors and velocities to the neighbours, padded entries zeroed
+        if D:  # neighbour j's error less one's own: (p_j - p_i) - (o_j - o_i) and v_j - v_i
             nb = out[:, :, col:col + D * (2 * m + 1)].reshape(B, N, D, 2 * m + 1)
-            nb[..., :2 * m] = (pv[:, self._nbr] - pv[:, :, None] - self._nbr_offset_pv) * self._nbr_mask_f
+            nb[..., :2 * m] = (self._nbr_diff @ g.err).reshape(B, N, D, 2 * m)
             nb[..., 2 * m] = self._nbr_mask
             col += D * (2 * m + 1)
-        K = obs_p.shape[1]
+        K = obs_v.shape[1]
         kk = min(k, K)
         if kk:
-            rel = np.concatenate([obs_p, obs_v], axis=2)[:, None] - pv[:, :, None]   # (B, N, K, 2m)
-            surface = np.sqrt(np.sum(rel[..., :m] * rel[..., :m], axis=-1)) - obs_r[:, None]
+            rel = np.concatenate([g.obs_rel, obs_v[:, None] - v[:, :, None]], axis=3)   # (B, N, K, 2m)
+            surface = g.obs_dist - obs_r[:, None]
             seen = obs_present[:, None] & (surface <= self.sensing_range)
             radius = obs_r[:, None, :]
             if K > 1:  # nearest first
@@ -114,7 +125,6 @@ class ObservationLayout:
             ob[:, :, :kk, 2 * m + 1] = seen
         col += k * (2 * m + 2)
         lead = self.formation.leader
-        out[:, lead, col:col + m] = p[:, lead] - p_d[:, lead]
-        out[:, lead, col + m:col + 2 * m] = v[:, lead] - v_d[:, lead]
+        out[:, lead, col:col + 2 * m] = g.err[:, lead]
         out[:, lead, -1] = 1.0
         return out

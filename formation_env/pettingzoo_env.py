@@ -39,6 +39,7 @@ class FormationParallelEnv(ParallelEnv):
         self._index = {f"vehicle_{i}": i for i in order}
         self.possible_agents = [f"vehicle_{i}" for i in order]
         self._by_index = [f"vehicle_{i}" for i in range(f.n_vehicles)]
+        self._agent_set = frozenset(self._by_index)
         self.agents: list[str] = []
         dim = self._ep.obs_layout.dim
         self._obs_space = spaces.Box(-np.inf, np.inf, (dim,), np.float32)
@@ -75,7 +76,7 @@ class FormationParallelEnv(ParallelEnv):
             raise InvalidArgumentError("the episode is over (no live agents); call reset() first")
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")
-        if len(actions) != len(self.agents) or not all(a in actions for a in self._by_index):
+        if actions.keys() != self._agent_set:
             unknown = sorted(set(actions) - set(self.agents))
             missing = sorted(set(self.agents) - set(actions))
             raise InvalidArgumentError(f"actions must name every live agent once: missing {missing}, "
@@ -114,16 +115,16 @@ class FormationParallelEnv(ParallelEnv):
         self._renderer.close()
 
     # ------------------------------------------------------------------ helpers
+    # agents are all live or none (the episode ends for the team), so both follow vehicle order
     def _observations(self) -> dict:
-        obs = self._ep.local_observations()[0]
-        return {a: obs[self._index[a]] for a in self.agents}
+        return dict(zip(self._by_index, self._ep.local_observations()[0], strict=True))
 
     def _infos(self) -> dict:
         # one tolist() per key and one transposition, not one item() per agent and key
-        keys = list(self._ep.infos)
+        keys = self._ep.infos.keys()
         cols = [arr[0].tolist() if arr.ndim == 2 else list(arr[0]) for arr in self._ep.infos.values()]
-        per_vehicle = [dict(zip(keys, vals, strict=True)) for vals in zip(*cols, strict=True)]
-        return {a: per_vehicle[self._index[a]] for a in self.agents}
+        rows = zip(self._by_index, zip(*cols, strict=True), strict=True)
+        return {a: dict(zip(keys, vals, strict=True)) for a, vals in rows}
 
 
 def parallel_env(scenario, **kwargs) -> FormationParallelEnv:

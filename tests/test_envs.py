@@ -277,7 +277,9 @@ def test_observations_match_a_hand_computation(k):
     rng = np.random.default_rng(k)
     B, N, K = 4, f.n_vehicles, 4
     p = f.offsets + rng.normal(scale=0.3, size=(B, N, 2))
-    v, p_d, v_d = rng.normal(size=(B, N, 2)), f.offsets + rng.normal(scale=0.1, size=(B, N, 2)), np.ones((B, N, 2))
+    # slots of one reference per row, as the core's: p_d = ref + offsets, one v_d for every vehicle
+    v, p_d = rng.normal(size=(B, N, 2)), f.offsets + rng.normal(size=(B, 1, 2))
+    v_d = np.broadcast_to(rng.normal(size=(B, 1, 2)), (B, N, 2))
     obs_p, obs_v = rng.uniform(-3, 3, size=(B, K, 2)), rng.normal(size=(B, K, 2))
     obs_r, present = rng.uniform(0.2, 1.0, size=(B, K)), rng.random((B, K)) < 0.8
     got = lay.build(p, v, p_d, v_d, obs_p, obs_v, obs_r, present)

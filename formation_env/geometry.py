@@ -1,0 +1,64 @@
+"""Relative quantities of one state, shared by the costs, the contacts and the observations.
+
+Each step needs the vehicles' errors to their slots and their distances to the obstacles in
+three places (running costs, clearances, observations); :func:`geometry` computes them once
+and :class:`~formation_env.core.BatchCore` keeps the result until the state changes.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+
+class Geometry(NamedTuple):
+    """Relative quantities of a batch of states (read-only use).
+
+    Attributes
+    ----------
+    err : ndarray (B, N, 2m)
+        ``[p - p_d, v - v_d]``: every vehicle's position and velocity error to its slot.
+    obs_rel : ndarray (B, N, K, m)
+        ``c_k - p_i``: obstacle centres relative to each vehicle.
+    obs_dist : ndarray (B, N, K)
+        ``|c_k - p_i|``: centre distances.
+    veh_dist : ndarray (B, N, N) or None
+        ``|p_j - p_i|``, when asked for (small batches: it is B N^2 entries).
+    """
+
+    err: np.ndarray
+    obs_rel: np.ndarray
+    obs_dist: np.ndarray
+    veh_dist: np.ndarray | None = None
+
+    @property
+    def pos_err(self) -> np.ndarray:
+        """``p - p_d`` (B, N, m), a view."""
+        return self.err[..., : self.err.shape[-1] // 2]
+
+    @property
+    def vel_err(self) -> np.ndarray:
+        """``v - v_d`` (B, N, m), a view."""
+        return self.err[..., self.err.shape[-1] // 2:]
+
+
+def geometry(p, v, p_d, v_d, obs_p, *, vehicle_distances: bool = False) -> Geometry:
+    """:class:`Geometry` of positions and velocities ``(B, N, m)``, slots and obstacles ``(B, K, m)``."""
+    err = np.concatenate([p - p_d, v - v_d], axis=-1)
+    if not vehicle_distances:
+        rel = obs_p[:, None] - p[:, :, None]
+        return Geometry(err, rel, np.sqrt(sq_norm(rel)))
+    # vehicles and obstacles as one set of points: one difference and one root for both
+    N = p.shape[1]
+    rel = np.concatenate([p, obs_p], axis=1)[:, None] - p[:, :, None]               # (B, N, N + K, m)
+    dist = np.sqrt(sq_norm(rel))
+    return Geometry(err, rel[:, :, N:], dist[:, :, N:], dist[:, :, :N])
+
+
+def sq_norm(x: np.ndarray) -> np.ndarray:
+    """Squared norm over the last (short) axis, written out: faster than a reduction over it."""
+    out = x[..., 0] * x[..., 0]
+    for a in range(1, x.shape[-1]):
+        out = out + x[..., a] * x[..., a]
+    return out
