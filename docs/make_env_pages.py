@@ -121,7 +121,8 @@ reward is the sum over vehicles (the per-vehicle rewards are in `info["vehicle_r
 Per vehicle: `reference_action` (the reference controller's action for the state returned),
 `nsb_active`, `cost_formation`, `cost_tracking`, `cost_control` (the step's terms, × dt),
 `obstacle_clearance`, `vehicle_clearance` (surface to surface, inf when nothing is there),
-`obstacle_contact`, `vehicle_contact`, `slot_error`, `applied_action`.
+`obstacle_contact`, `vehicle_contact`, `slot_error`, `applied_action`. The PettingZoo env gives
+plain Python values (floats, bools, lists for vectors); the Gymnasium and vector envs give arrays.
 
 ## Arguments
 

@@ -60,25 +60,25 @@ class BatchCore:
         #: each row's scenario with its random parts drawn (set by reset)
         self.realized: list[Scenario] = [scenario] * B
         self._r = scenario.control_weight                                               # R_ii = r I
-        # e^T G_i e = sum over the edges k incident to i of lambda_k |e_head - e_tail|^2 (G_i is
-        # never formed): each player gathers its incident edges, padded to the largest degree
-        # with a zero edge q
+        # e^T G_i e = sum over the edges k incident to i of lambda_k |e_head - e_tail|^2, plus
+        # g |e_leader|^2 for the leader (G_i is never formed). Rows of "edge" errors: the q
+        # edges, a zero row q (padding) and the leader's own error q + 1; each player gathers
+        # its incident rows, padded with row q, and its tracking row last (row q if not the leader)
+        q, lead = len(f.edges), f.leader
         inc = [[k for k, e in enumerate(f.edges) if i in e] for i in range(N)]
         deg = max((len(x) for x in inc), default=0)
-        self._incident = np.array([x + [len(f.edges)] * (deg - len(x)) for x in inc], dtype=int).reshape(N, deg)
-        self._lam = np.append(np.array(f.running_weights, dtype=float), 0.0)           # (q + 1,)
-        # edge q (the padding) is a zero row of the incidence and a self-loop of vehicle 0
-        self._inc_T = np.vstack([f.incidence.T, np.zeros((1, N))])                     # (q + 1, N)
-        self._tails = np.array([e[0] for e in f.edges] + [0], dtype=int)
-        self._heads = np.array([e[1] for e in f.edges] + [0], dtype=int)
+        self._incident = np.array([x + [q] * (deg - len(x)) + [q + 1 if i == lead else q]
+                                   for i, x in enumerate(inc)], dtype=int)           # (N, deg + 1)
+        self._lam = np.array(list(f.running_weights) + [0.0, scenario.leader_weight])  # (q + 2,)
+        self._rows_T = np.vstack([f.incidence.T, np.zeros((1, N)), np.eye(N)[lead]])  # (q + 2, N), ±1/0
+        self._tails = np.array([e[0] for e in f.edges] + [0, lead], dtype=int)
+        self._heads = np.array([e[1] for e in f.edges] + [0, lead], dtype=int)
         self._self_inf = np.where(np.eye(N, dtype=bool), np.inf, 0.0)                  # (N, N)
         self._version = 0
         self._cache_version = -1
         self._cache: tuple = ()
         self._geometry_version = -1
         self._geometry: Geometry | None = None
-        self._lead_weight = np.zeros(N)                                                  # g at the leader
-        self._lead_weight[f.leader] = scenario.leader_weight
         self._table: tuple | None = None
         self._obs_table: tuple | None = None
 
@@ -204,23 +204,24 @@ class BatchCore:
         tracking term is the leader's ``g |z_leader - z_ref|^2``), ``control = u_i^T R_ii u_i``.
         """
         err = self.geometry().err                                                  # (B, N, 2m)
-        # per-edge errors e_head - e_tail: as a product with the incidence matrix for small
-        # batches (exact: its entries are +1, -1 and 0), by gathers for large ones
+        # the rows' errors: as a product with the ±1/0 matrix for small batches (exact), by
+        # gathers for large ones
         if self.B <= 64:
-            dq = self._inc_T @ err                                                   # (B, q + 1, 2m)
+            dq = self._rows_T @ err                                                  # (B, q + 2, 2m)
         else:
             dq = np.take(err, self._heads, axis=1) - np.take(err, self._tails, axis=1)
-        per = np.take(np.add.reduce(dq * dq, axis=2) * self._lam, self._incident, axis=1)   # (B, N, deg)
+            dq[:, -1] = err[:, self.scenario.formation.leader]
+        per = np.take(np.add.reduce(dq * dq, axis=2) * self._lam, self._incident, axis=1)   # (B, N, deg + 1)
+        edges = per[:, :, :-1]
         # the same order of additions for every batch size: short axes (< 8) are summed in
         # order by numpy; longer ones (pairwise) slice by slice
-        if per.shape[2] < 8:
-            formation = np.add.reduce(per, axis=2)
+        if edges.shape[2] < 8:
+            formation = np.add.reduce(edges, axis=2)
         else:
             formation = np.zeros((self.B, self.N))
-            for j in range(per.shape[2]):
-                formation += per[:, :, j]
-        tracking = self._lead_weight * np.add.reduce(err * err, axis=2)                   # g |e_leader|^2
-        return {"formation": formation, "tracking": tracking, "control": self._r * sq_norm(u)}
+            for j in range(edges.shape[2]):
+                formation += edges[:, :, j]
+        return {"formation": formation, "tracking": per[:, :, -1], "control": self._r * np.add.reduce(u * u, axis=2)}
 
     def clearances(self) -> tuple[np.ndarray, np.ndarray]:
         """Smallest clearance of every vehicle to a present obstacle and to another vehicle, (B, N).

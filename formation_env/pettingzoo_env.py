@@ -120,9 +120,10 @@ class FormationParallelEnv(ParallelEnv):
         return dict(zip(self._by_index, self._ep.local_observations()[0], strict=True))
 
     def _infos(self) -> dict:
-        # one tolist() per key and one transposition, not one item() per agent and key
+        # plain Python values (float, bool, list for vectors): one tolist() per key and one
+        # transposition, not one item() per agent and key
         keys = self._ep.infos.keys()
-        cols = [arr[0].tolist() if arr.ndim == 2 else list(arr[0]) for arr in self._ep.infos.values()]
+        cols = [arr[0].tolist() for arr in self._ep.infos.values()]
         rows = zip(self._by_index, zip(*cols, strict=True), strict=True)
         return {a: dict(zip(keys, vals, strict=True)) for a, vals in rows}
 
