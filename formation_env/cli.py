@@ -1,8 +1,10 @@
-"""The ``formation-env`` command: list the scenarios, run one with the reference controller.
+"""The ``formation-env`` command: list the scenarios, run them, evaluate policies on them.
 
 ``formation-env list [--ids] [--thesis]``
 ``formation-env run <ID> [<ID> ...] [--avoid all|leader|none] [--seed S] [--out DIR] [--gif]``
 prints the metrics as a table and writes the thesis's figures for each run as PNG.
+``formation-env evaluate [--policies P ...] [--scenarios ID ...] [--seeds K] [--out DIR]``
+runs the evaluation suite (:mod:`formation_env.evaluation`); resumes in an existing DIR.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import math
 import sys
 from pathlib import Path
 
-from .errors import FormationEnvError
+from .errors import FormationEnvError, InvalidArgumentError, did_you_mean
 from .metrics import METRIC_UNITS
 from .policy import AVOID_MODES, NashNSBBCPolicy
 from .scenarios import get_scenario, list_scenarios
@@ -92,6 +94,45 @@ def _write_outputs(plotting, res, sid, avoid, args, out: Path) -> list[Path]:
     return written
 
 
+def resolve_policies(names: list[str]) -> tuple[dict, dict]:
+    """Factories and descriptions of policy names: baselines (``baselines.BASELINES``) or
+    trained models as ``sb3:<path to model.zip>`` (needs the ``train`` extra)."""
+    from baselines import BASELINES  # lazy: the suite's baselines, not the core's
+
+    factories, descriptions = {}, {}
+    for name in names:
+        if name in factories:
+            raise InvalidArgumentError(f"policy {name!r} is named twice")
+        if name.startswith("sb3:"):
+            from train.policies import trained_policy_factory  # lazy: torch only for trained models
+
+            factories[name], descriptions[name] = trained_policy_factory(name[4:])
+        elif name in BASELINES:
+            factories[name], descriptions[name] = BASELINES[name]
+        else:
+            raise InvalidArgumentError(f"unknown policy {name!r}.{did_you_mean(name, BASELINES)} Known: "
+                                       f"{', '.join(BASELINES)}, or sb3:<model.zip>")
+    return factories, descriptions
+
+
+def _cmd_evaluate(args) -> int:
+    from baselines import BASELINES
+
+    from .evaluation import Perturbation, evaluate
+
+    names = args.policies or list(BASELINES)
+    factories, descriptions = resolve_policies(names)
+    scenarios = args.scenarios or list_scenarios()
+    if args.seeds < 1:
+        raise InvalidArgumentError(f"--seeds must be >= 1, got {args.seeds}")
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    evaluate(factories, scenarios, seeds, args.out, perturbation=Perturbation(), figures=not args.no_figures,
+             progress=sys.stderr.isatty() or args.progress, descriptions=descriptions)
+    print((Path(args.out) / "summary.md").read_text())
+    print(f"wrote {Path(args.out) / 'episodes.jsonl'}, summary.md" + ("" if args.no_figures else ", figures/"))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="formation-env", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
@@ -108,6 +149,16 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--gif", action="store_true", help="also write an animation of the run")
     run.add_argument("--progress", action="store_true", help="show a progress bar even off a terminal")
     run.set_defaults(func=_cmd_run)
+    ev = sub.add_parser("evaluate", help="evaluate policies on scenarios over seeds (resumable)")
+    ev.add_argument("--policies", nargs="+", metavar="P",
+                    help="baseline names (default: every baseline) or sb3:<model.zip>")
+    ev.add_argument("--scenarios", nargs="+", metavar="ID", help="scenario IDs (default: every one)")
+    ev.add_argument("--seeds", type=int, default=20, help="number of seeds K (default 20)")
+    ev.add_argument("--first-seed", type=int, default=0, help="seeds run from here (default 0)")
+    ev.add_argument("--out", default="eval", help="folder of the suite; an existing one is resumed (default eval/)")
+    ev.add_argument("--no-figures", action="store_true", help="skip the comparison figures")
+    ev.add_argument("--progress", action="store_true", help="show a progress bar even off a terminal")
+    ev.set_defaults(func=_cmd_evaluate)
     return ap
 
 

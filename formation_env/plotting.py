@@ -6,6 +6,8 @@
 * :func:`leader_controls`: the leader's command, its Nash part, and when NSB is in charge
   (Figs. 7.12, 7.16 ...).
 * :func:`animate`: a GIF of the run.
+* :func:`compare`: several policies on one scenario side by side (paths, formation error).
+* :func:`summary_scatter`: one point per policy, minimum clearance against formation error.
 """
 
 from __future__ import annotations
@@ -198,6 +200,85 @@ def animate(res, path, *, every: int = 4, fps: int = 10, progress: bool = True) 
     with Progress(len(frames), f"writing {path.name}", enabled=progress) as bar:
         FuncAnimation(fig, draw, frames=frames).save(path, writer=PillowWriter(fps=fps))
     return path
+
+
+def compare(results: dict, path=None):
+    """Runs of several policies on one scenario side by side.
+
+    ``results`` maps a policy name to its :class:`~formation_env.SimulationResult`. Top: one
+    phase-plane panel per policy (paths over the obstacle window, the formation and the
+    obstacles at the moment of least clearance); bottom: RMS formation error against time.
+    """
+    names = list(results)
+    cols = min(4, len(names))
+    rows = int(np.ceil(len(names) / cols))
+    fig = _figure(figsize=(4.2 * cols, 2.6 * rows + 2.6), layout="constrained")
+    grid = fig.add_gridspec(rows + 1, cols)
+    first = results[names[0]]
+    colors = _colors(first.p.shape[1])
+    steps = _snapshot_steps(first, 2)
+    win = slice(steps[0], steps[-1] + 1)
+    pts = np.vstack([r.p[win, :, :2].reshape(-1, 2) for r in results.values()])
+    lo, hi = pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0
+    for n, name in enumerate(names):
+        res = results[name]
+        ax = fig.add_subplot(grid[n // cols, n % cols])
+        k = _closest_step(res, win)
+        _draw_state(ax, res, k, colors, trail_from=steps[0])
+        clear = res.metrics.get("min_obstacle_clearance", np.inf)
+        ax.set_title(f"{name}\nt = {res.t[k]:.1f} s, min clearance {clear:.2f} m", fontsize=8)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(min(lo[1], -3), max(hi[1], 3))
+        ax.set_aspect("equal", adjustable="box")
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    ax = fig.add_subplot(grid[rows, :])
+    f = first.scenario.formation
+    for name, res in results.items():
+        err = np.sqrt(np.mean(f.shape_error(res.p) ** 2, axis=1))
+        ax.plot(res.t, np.maximum(err, 1e-4), lw=1.0, label=name)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("RMS formation error [m] (floor 1e-4)")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=4)
+    fig.suptitle(f"{first.scenario.id}: policies side by side (seed of the first episode)")
+    return _save(fig, path)
+
+
+def _closest_step(res, win: slice) -> int:
+    """The step of least obstacle clearance within ``win`` (its middle without obstacles)."""
+    if not res.obs_r.size:
+        return (win.start + win.stop - 1) // 2
+    d = np.linalg.norm(res.p[win, :, None] - res.obs_p[win, None], axis=-1) - res.obs_r
+    d = np.where(res.obs_present[win, None], d, np.inf).min(axis=(1, 2))
+    return win.start + int(np.argmin(d))
+
+
+def summary_scatter(points: dict, path=None, *, title: str = ""):
+    """One point per policy: mean minimum obstacle clearance against mean formation error.
+
+    ``points`` maps a policy name to ``(x, x_half_width, y, y_half_width, contact_share)``;
+    the half widths are drawn as error bars, the share of episodes with a contact as the
+    marker's fill (white: none, red: all).
+    """
+    import matplotlib
+
+    fig = _figure(figsize=(7.5, 5.0), layout="constrained")
+    ax = fig.add_subplot()
+    cmap = matplotlib.colormaps["Reds"]
+    for name, (x, dx, y, dy, share) in points.items():
+        ax.errorbar(x, y, xerr=dx, yerr=dy, fmt="o", ms=8, mfc=cmap(0.1 + 0.9 * share), mec="k",
+                    ecolor="0.5", capsize=3)
+        ax.annotate(name, (x, y), textcoords="offset points", xytext=(6, 4), fontsize=8)
+    ax.axhline(0.0, color="r", lw=0.8, ls="--")
+    ax.set_xscale("log")
+    ax.set_xlabel("RMS formation error [m] (mean over episodes, 95% CI)")
+    ax.set_ylabel("minimum obstacle clearance [m] (mean, 95% CI)")
+    ax.set_title(title or "policies: safety against formation keeping (red fill: share of episodes with a contact)",
+                 fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    return _save(fig, path)
 
 
 def _save(fig, path):

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from .core import BatchCore
-from .errors import InvalidArgumentError, ShapeError
+from .errors import ShapeError
 from .metrics import compute_metrics
 from .scenarios import Scenario
 
@@ -23,6 +24,11 @@ class SimulationResult:
     nsb_active, saturated : (S, N) bool
     obs_p : (S+1, K, m); obs_present : (S+1, K) bool; obs_r : (K,)
     metrics : dict of float (see :mod:`formation_env.metrics`)
+    player_costs : (N,) each player's accumulated game cost
+        ``J_i = sum_k dt (e_k^T G_i e_k + u_i,k^T R_ii u_i,k)`` over the episode: the running
+        cost of thesis eq. 14/18 that the environments' rewards are the negation of
+        (without collision penalties)
+    policy_seconds_per_step : float, the policy's median wall time per call [s]
     avoid : str (the policy's ``avoid`` attribute, or "" if it has none)
     """
 
@@ -40,6 +46,8 @@ class SimulationResult:
     obs_present: np.ndarray
     obs_r: np.ndarray
     metrics: dict
+    player_costs: np.ndarray
+    policy_seconds_per_step: float
     avoid: str = ""
 
 
@@ -73,6 +81,7 @@ def simulate(scenario: Scenario, policy, seed: int | None = 0) -> SimulationResu
     obs_p, present = np.zeros((S + 1, K, m)), np.zeros((S + 1, K), bool)
     u, u_nash = np.zeros((S, N, m)), np.zeros((S, N, m))
     active, sat = np.zeros((S, N), bool), np.zeros((S, N), bool)
+    costs, seconds = np.zeros(N), np.zeros(S)
     if hasattr(policy, "reset"):
         policy.reset()
 
@@ -86,19 +95,23 @@ def simulate(scenario: Scenario, policy, seed: int | None = 0) -> SimulationResu
     for k in range(S):
         record(k)
         state = core.state()
+        t0 = time.perf_counter()
         if hasattr(policy, "act"):
             out = policy.act(state)
+            seconds[k] = time.perf_counter() - t0
             uk, u_nash[k], active[k], sat[k] = out.u[0], out.u_nash[0], out.nsb_active[0], out.saturated[0]
         else:
             raw = np.asarray(policy(state), dtype=float)
+            seconds[k] = time.perf_counter() - t0
             if raw.size != N * m:
                 raise ShapeError(f"the policy must return {N * m} accelerations, shaped "
                                  f"(1, {N}, {m}); got shape {raw.shape}")
             uk = raw.reshape(N, m)
             u_nash[k] = uk
-        if not np.all(np.isfinite(uk)):
-            raise InvalidArgumentError(f"the policy returned a non-finite action at step {k}")
+        uk = core.check_action(uk[None], f"the policy's action at step {k}")[0]   # finite, within ±u_max
         u[k] = uk
+        run = core.running_costs(uk[None])
+        costs += sc.dt * (run["formation"][0] + run["tracking"][0] + run["control"][0])
         core.step(uk[None])
     record(S)
     radius = core.obs_radius[0].copy()
@@ -106,5 +119,6 @@ def simulate(scenario: Scenario, policy, seed: int | None = 0) -> SimulationResu
                               vehicle_radius=sc.vehicle_radius, obs_p=obs_p, obs_r=radius,
                               obs_present=present, nsb_active=active, saturated=sat, dt=sc.dt)
     return SimulationResult(sc, t, p, v, p_d, v_d, u, u_nash, active, sat, obs_p, present,
-                            radius, metrics, str(getattr(policy, "avoid", "")))
+                            radius, metrics, costs, float(np.median(seconds)),
+                            str(getattr(policy, "avoid", "")))
 

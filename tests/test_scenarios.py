@@ -126,8 +126,10 @@ def test_simulate_bad_input():
         fe.simulate(sc, fe.NashNSBBCPolicy(sc), seed=1.5)
     with pytest.raises(ValueError, match="accelerations"):
         fe.simulate(sc, lambda s: np.zeros(3))
-    with pytest.raises(ValueError, match="non-finite"):
+    with pytest.raises(ValueError, match="must be finite"):
         fe.simulate(sc, lambda s: np.full((1, 10, 2), np.nan))
+    with pytest.raises(ValueError, match="outside the bound"):
+        fe.simulate(sc, lambda s: np.full((1, 10, 2), 2 * sc.u_max))
 
 
 def test_random_obstacles_keep_their_gap_and_are_avoided():

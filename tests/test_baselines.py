@@ -1,0 +1,104 @@
+"""Baselines: the shared interface, the CBF filter's guarantees, the consensus loop's stability."""
+
+import numpy as np
+import pytest
+
+import formation_env as fe
+from baselines import BASELINES, CBFParams, CBFSafetyFilter, ConsensusAPFPolicy, NashCBFPolicy, reference_policy
+from formation_env.evaluation import Perturbation
+
+
+@pytest.mark.parametrize("name", list(BASELINES))
+def test_every_baseline_has_the_reference_interface(name):
+    sc = fe.get_scenario("Formation-TwoObstaclesInLine-v0")
+    env = fe.FormationVectorEnv(3, scenario=sc, reference_info=False)
+    states, _ = env.reset(seed=0)
+    policy = BASELINES[name][0](sc, 0)
+    policy.reset()
+    u = policy(states)
+    assert u.shape == (3, 10, 2) and np.all(np.isfinite(u)) and np.abs(u).max() <= sc.u_max
+    assert policy(states[0]).shape == (10, 2)
+    step = policy.act(states)
+    assert isinstance(step, fe.PolicyStep) and step.nsb_active.shape == (3, 10)
+    with pytest.raises(fe.ShapeError):
+        policy(states[:, :-1])
+    with pytest.raises(ValueError, match="finite"):
+        policy(np.full_like(states, np.nan))
+
+
+def test_reference_configurations_set_the_thesis_safety_radius():
+    sc = fe.get_scenario("Formation-StaticObstacle-v0")
+    assert reference_policy(sc, "leader-3r").scenario.leader_safety_factor == 3.0
+    assert reference_policy(sc, "leader-r").scenario.leader_safety_factor == 1.0
+    assert reference_policy(sc, "all").avoid == "all" and reference_policy(sc, "none").avoid == "none"
+    with pytest.raises(ValueError, match="leader-3r"):
+        reference_policy(sc, "leader")
+
+
+def test_random_policy_repeats_after_reset_and_stays_in_bounds():
+    sc = fe.get_scenario("Formation-Free-v0")
+    pol = BASELINES["random"][0](sc, 7)
+    s = np.zeros((2, fe.StateLayout(10, 2, 0).dim))
+    a = pol(s)
+    pol.reset()
+    np.testing.assert_array_equal(pol(s), a)
+    assert np.abs(a).max() <= sc.u_max and np.abs(a).max() > 0.5 * sc.u_max
+
+
+def test_consensus_loop_is_stable_and_converges_without_obstacles():
+    sc = fe.get_scenario("Formation-Free-v0")
+    pol = ConsensusAPFPolicy(sc)
+    # degree-normalised Laplacian plus pinning: real eigenvalues in (0, 2] (similar to a symmetric matrix)
+    mu = np.linalg.eigvals(pol._M)
+    assert np.all(np.abs(mu.imag) < 1e-9) and mu.real.min() > 0 and mu.real.max() <= 2 + 1e-12
+    res = fe.simulate(sc, pol, seed=0)
+    m = res.metrics
+    # its slowest mode (the pinned leader's pull through the graph) is slow, but it converges
+    assert m["formation_error_final"] < 0.03 * m["formation_error_peak"] and m["tracking_error_rms"] < 1.0
+
+
+def test_cbf_meets_every_barrier_it_keeps():
+    sc = fe.get_scenario("Formation-StaticObstacle-v0")
+    filt = CBFSafetyFilter(sc)
+    rng = np.random.default_rng(3)
+    p = sc.formation.offsets + np.array([13.0, 0.0]) + rng.normal(scale=0.05, size=(10, 2))
+    v = np.tile([1.5, 0.0], (10, 1))
+    ob = [np.array([[15.0, -0.3]]), np.zeros((1, 2)), np.array([1.5]), np.array([True])]
+    u_nom = np.tile([5.0, 0.0], (10, 1))                    # straight at the obstacle
+    u, slack = filt.filter(p, v, *ob, u_nom)
+    rows = filt.barriers(p, v, *ob)
+    assert rows and slack < 1e-6
+    for i, j, n, b in rows:
+        a_rel = u[i] - (u[-j - 1] if j < 0 else 0.0)
+        assert n @ a_rel >= b - 1e-5
+    assert np.abs(u).max() <= sc.u_max
+    # far from everything, the filter returns the nominal command
+    far = filt.filter(p - 30.0, v * 0, *ob, 0.1 * u_nom)
+    np.testing.assert_allclose(far[0], 0.1 * u_nom, atol=1e-8)
+
+
+def test_cbf_stops_a_vehicle_short_of_an_obstacle_it_is_driven_into():
+    sc = fe.Scenario(id="Formation-CBFWall-v0", formation=fe.Formation([[0.0, 0.0]], []),
+                     reference=fe.StraightLine((0.0, 0.0), (2.0, 0.0)),
+                     obstacles=(fe.Obstacle((10.0, 0.0), 1.0),), duration=15.0)
+    res = fe.simulate(sc, NashCBFPolicy(sc, CBFParams(margin=0.1)), seed=0)
+    clearance = np.linalg.norm(res.p[:, 0] - [10.0, 0.0], axis=-1) - 1.0 - sc.vehicle_radius
+    assert clearance.min() > 0.0                             # never touches it, head-on
+    assert clearance.min() < 0.2                             # and gets close: the filter is not idle
+
+
+@pytest.mark.parametrize("sid", fe.scenarios.THESIS_SCENARIOS)
+def test_cbf_filtered_controller_keeps_every_vehicle_out_of_every_obstacle(sid):
+    base = fe.get_scenario(sid)
+    for seed in (0, 1):
+        sc = base if seed == 0 else Perturbation().apply(base, seed)
+        m = fe.simulate(sc, NashCBFPolicy(sc), seed=seed).metrics
+        assert m["obstacle_collisions"] == 0 and m["min_obstacle_clearance"] > 0, (sid, seed, m)
+        assert m["vehicle_collisions"] == 0, (sid, seed, m)
+
+
+def test_cbf_params_are_checked():
+    with pytest.raises(ValueError, match="k0"):
+        CBFParams(k0=0)
+    with pytest.raises(TypeError, match="CBFParams"):
+        CBFSafetyFilter(fe.get_scenario("Formation-Free-v0"), params={"k0": 1})
