@@ -22,6 +22,9 @@ from .obstacles import Obstacle
 from .reference import Circle, StraightLine, Waypoints
 
 
+#: least surface-to-surface gap [m] between two vehicles at the start of an episode
+INITIAL_GAP = 0.1
+
 @dataclass(frozen=True)
 class RandomObstacles:
     """How a seeded scenario draws its obstacles (a seed gives one draw).
@@ -212,11 +215,23 @@ class Scenario:
         return dataclasses.replace(self, obstacles=drawn, random_obstacles=None)
 
     def initial_state(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Initial positions and velocities (N, m): slots at t = 0 plus ``init_noise``."""
-        p, v, _ = self.desired(0.0)
-        if self.init_noise > 0:
-            p = p + rng.uniform(-self.init_noise, self.init_noise, size=p.shape)
-        return p, v
+        """Initial positions and velocities (N, m): slots at t = 0 plus ``init_noise``.
+
+        The noise is drawn again (up to 1000 times) until no two vehicles start closer than
+        ``INITIAL_GAP`` (surface to surface): an episode never starts in a collision.
+        """
+        p0, v, _ = self.desired(0.0)
+        if self.init_noise <= 0:
+            return p0, v
+        n = p0.shape[0]
+        off_diag = ~np.eye(n, dtype=bool)
+        for _ in range(1000):
+            p = p0 + rng.uniform(-self.init_noise, self.init_noise, size=p0.shape)
+            d = np.linalg.norm(p[:, None] - p[None], axis=-1)[off_diag]
+            if n < 2 or d.min() >= 2 * self.vehicle_radius + INITIAL_GAP:
+                return p, v
+        raise InvalidArgumentError(f"init_noise = {self.init_noise} m puts two vehicles within {INITIAL_GAP} m "
+                                   "of each other in 1000 draws; lower it or space the formation wider")
 
 
 # ----------------------------------------------------------------------- registry

@@ -156,3 +156,15 @@ def test_hysteresis_keeps_the_task_switch_from_chattering(sid):
     with_band, without = toggles(0.2), toggles(0.0)
     assert with_band.max() <= 10                   # at most 5 hand-overs per vehicle in 40 s
     assert with_band.sum() < 0.75 * without.sum()  # the band removes a good share of them
+
+
+def test_no_episode_starts_in_a_collision():
+    sc = fe.get_scenario("Formation-Free-v0")           # init_noise 0.5 m on a 1 m spacing
+    from formation_env.scenarios import INITIAL_GAP
+    for seed in range(200):
+        p, _ = sc.initial_state(np.random.default_rng(seed))
+        d = np.linalg.norm(p[:, None] - p[None], axis=-1)[~np.eye(10, dtype=bool)]
+        assert d.min() >= 2 * sc.vehicle_radius + INITIAL_GAP
+    with pytest.raises(ValueError, match="init_noise"):
+        fe.get_scenario("Formation-Free-v0", init_noise=0.01, formation=fe.triangle(4, 0.1)).initial_state(
+            np.random.default_rng(0))

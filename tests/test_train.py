@@ -1,0 +1,139 @@
+"""Training with stable-baselines3 (the train extra): every mode runs, saves, loads, resumes, repeats."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+import torch as th  # noqa: E402
+
+import formation_env as fe  # noqa: E402
+from formation_env.evaluation import evaluate, read_rows  # noqa: E402
+from train.adapters import FormationSB3VecEnv  # noqa: E402
+from train.bc import clone, collect  # noqa: E402
+from train.policies import trained_policy_factory  # noqa: E402
+from train.run import TrainConfig, main, train  # noqa: E402
+
+SMALL = {"n_steps": 64, "batch_size": 256, "n_epochs": 2, "policy_kwargs": {"net_arch": [32, 32]}}
+
+
+def _cfg(**kw):
+    base = dict(num_envs=4, total_steps=2048, eval_every=1024, checkpoint_every=1024, eval_seeds=[10_000, 10_001],
+                algo_kwargs=SMALL, scenario="Formation-MovingObstacle-v0")
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+@pytest.mark.parametrize("algo,mode,bc", [("ppo", "joint", 0), ("sac", "joint", 0), ("ppo", "shared", 0),
+                                          ("ppo", "residual", 0), ("ppo", "shared", 512)])
+def test_every_training_mode_runs_and_its_model_goes_through_the_suite(tmp_path, algo, mode, bc):
+    kw = SMALL if algo == "ppo" else {"learning_starts": 256, "batch_size": 64, "policy_kwargs": {"net_arch": [32, 32]}}
+    cfg = _cfg(algo=algo, mode=mode, bc_samples=bc, bc_epochs=2, algo_kwargs=kw,
+               total_steps=2048 if algo == "ppo" else 600)
+    run = tmp_path / "run"
+    model = train(cfg, run, progress=False)
+    assert model.num_timesteps >= cfg.total_steps
+    for name in ("model.zip", "meta.json", "vecnormalize.pkl", "eval.csv", "reference.json", "config.json"):
+        assert (run / name).exists(), name
+    assert list((run / "tb").iterdir())                                   # TensorBoard logs
+    if bc:
+        losses = json.loads((run / "bc.json").read_text())["epoch_losses"]
+        assert losses[-1] < losses[0]
+    factory, desc = trained_policy_factory(run / "model.zip")
+    assert mode in desc
+    rows = evaluate({"trained": factory}, ["Formation-MovingObstacle-v0"], [10_000], tmp_path / "suite",
+                    figures=False, progress=False)
+    assert len(rows) == 1 and len(rows[0]["player_costs"]) == 10 and np.isfinite(rows[0]["cost_total"])
+
+
+def test_resume_continues_from_the_last_checkpoint_with_the_step_counter_intact(tmp_path):
+    run = tmp_path / "run"
+    train(_cfg(total_steps=2048), run, progress=False)
+    ck = run / "checkpoints"
+    assert (ck / "model_1024_steps.zip").exists() and (ck / "model_2048_steps.zip").exists()
+    (ck / "model_2048_steps.zip").unlink()                  # as if killed between 1024 and 2048
+    (run / "model.zip").unlink()
+    with pytest.raises(FileExistsError):
+        train(_cfg(total_steps=3072), run, progress=False)    # a second start without --resume is refused
+    model = train(_cfg(total_steps=3072), run, resume=True, progress=False)
+    assert model.num_timesteps == 3072
+    steps = sorted(int(p.name.split("_")[1]) for p in ck.glob("model_*_steps.zip"))
+    assert steps == [1024, 2048, 3072]                      # counted on from 1024, not from 0
+    evals = [int(line.split(",")[0]) for line in (run / "eval.csv").read_text().splitlines()[1:]]
+    assert evals == sorted(evals) and evals[-1] >= 2048
+
+
+def test_resume_without_a_checkpoint_is_an_error(tmp_path, capsys):
+    cfg = tmp_path / "c.json"
+    cfg.write_text(json.dumps({"num_envs": 2, "total_steps": 128}))
+    assert main(["--config", str(cfg), "--out", str(tmp_path / "none"), "--resume", "--no-progress"]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+
+
+def test_the_same_seed_gives_the_same_first_updates(tmp_path):
+    def first_update(seed, name):
+        model = train(_cfg(total_steps=256, seed=seed), tmp_path / name, progress=False)
+        return [p.detach().clone() for p in model.policy.parameters()]
+
+    a, b, c = first_update(1, "a"), first_update(1, "b"), first_update(2, "c")
+    assert all(th.equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not all(th.equal(x, y) for x, y in zip(a, c, strict=True))
+
+
+def test_config_errors_are_named(tmp_path):
+    with pytest.raises(ValueError, match="algo"):
+        TrainConfig(algo="dqn")
+    with pytest.raises(ValueError, match="residual"):
+        TrainConfig(mode="residual", bc_samples=10)
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({"algo": "ppo", "num_env": 4}))
+    with pytest.raises(ValueError, match="num_env"):
+        TrainConfig.from_file(path)
+
+
+def test_adapter_follows_the_vector_env_and_the_sb3_reset_convention():
+    sc = "Formation-RandomObstacles-v0"
+    B, T = 3, 12
+    sb3 = FormationSB3VecEnv(sc, B, mode="joint", seed=5, max_episode_steps=T)
+    gym_vec = fe.FormationVectorEnv(B, scenario=sc, max_episode_steps=T)
+    obs = sb3.reset()
+    ref, _ = gym_vec.reset(seed=5)
+    np.testing.assert_array_equal(obs, ref.astype(np.float32))
+    rng = np.random.default_rng(0)
+    for k in range(T):
+        a = rng.uniform(-1, 1, (B, 20)).astype(np.float32)
+        obs, rew, done, infos = sb3.step(a)
+        ref, team, term, trunc, _ = gym_vec.step(a.reshape(B, 10, 2).astype(np.float64) * 10.0)
+        np.testing.assert_allclose(rew, team, rtol=1e-6)
+        if k < T - 1:
+            np.testing.assert_array_equal(obs, ref.astype(np.float32))
+            assert not done.any()
+    assert done.all() and all(i["TimeLimit.truncated"] for i in infos)
+    for b in range(B):                                      # the final state in the info, a fresh one returned
+        np.testing.assert_array_equal(infos[b]["terminal_observation"], ref[b].astype(np.float32))
+        assert obs[b, -1] == 0.0                              # time of the new episode's first state
+
+
+def test_shared_mode_gives_one_sample_per_vehicle():
+    env = FormationSB3VecEnv("Formation-MovingObstacle-v0", 2, mode="shared", reference_info=True)
+    obs = env.reset()
+    assert obs.shape == (20, env._ep.obs_layout.dim)
+    _, rew, done, _ = env.step(np.zeros((20, 2), np.float32))
+    inf = env.step_infos                                     # each vehicle is rewarded with its own reward
+    contact = inf["obstacle_contact"] | inf["vehicle_contact"]
+    own = -(inf["cost_formation"] + inf["cost_tracking"] + inf["cost_control"]) - 1.0 * contact
+    np.testing.assert_allclose(rew, own.reshape(-1), rtol=1e-6)
+    assert done.shape == (20,) and not done.any()
+
+
+def test_behaviour_cloning_fits_the_reference():
+    from stable_baselines3 import PPO
+
+    env = FormationSB3VecEnv("Formation-MovingObstacle-v0", 4, mode="shared", reference_info=True)
+    obs, act = collect(env, 2000, progress=False)
+    model = PPO("MlpPolicy", env, seed=0, device="cpu", policy_kwargs={"net_arch": [64, 64]})
+    before = np.mean((model.predict(obs, deterministic=True)[0] - act) ** 2)
+    clone(model, obs, act, epochs=20, progress=False)
+    after = np.mean((model.predict(obs, deterministic=True)[0] - act) ** 2)
+    assert after < 0.2 * before

@@ -1,0 +1,163 @@
+"""The batched core as a stable-baselines3 ``VecEnv``: every copy in one array computation.
+
+Modes
+-----
+``joint``
+    One sub-env per copy of the scenario; the observation is the global state
+    (:mod:`formation_env.state`) and the action every vehicle's acceleration, flattened and
+    scaled to ``[-1, 1]`` (times ``u_max``). Reward: the team's summed reward.
+``residual``
+    As ``joint``, but the action (times ``residual_scale`` m/s^2) is added to the reference
+    controller's command; the sum is limited to ±u_max (the actuator bound).
+``shared``
+    Parameter sharing: one sub-env per vehicle of every copy (B N of them), each observing
+    its local observation (:mod:`formation_env.observations`), acting with its own
+    acceleration (times ``u_max``) and rewarded with its own reward, as SuperSuit's
+    ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` would give, but batched.
+
+Episodes end for the whole team; SB3's convention follows: a finished copy is reset in the
+same step, its last observation in ``infos[i]["terminal_observation"]`` and
+``infos[i]["TimeLimit.truncated"]`` set on truncation. Copy r's first episode is seeded
+``seed + r``; later episodes continue that copy's generator, or, with ``reset_seeds``, every
+``reset()`` starts the same episodes again (held-out evaluation seeds).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from formation_env.episode import Episodes, make_options
+
+MODES = ("joint", "residual", "shared")
+
+
+class FormationSB3VecEnv(VecEnv):
+    """B copies of a scenario as an SB3 ``VecEnv`` (see the module docstring).
+
+    Parameters
+    ----------
+    scenario : str or Scenario
+    num_envs : int
+        B, the number of copies (``shared`` mode has B N sub-envs).
+    mode : {"joint", "residual", "shared"}
+    residual_scale : float
+        m/s^2 per unit of residual action.
+    seed : int
+        Copy r's first episode is seeded ``seed + r``.
+    reset_seeds : list of int, optional
+        Seeds every ``reset()`` uses for the copies (one per copy).
+    **options
+        :class:`~formation_env.EnvOptions` (``collision_penalty``, ...).
+    """
+
+    def __init__(self, scenario, num_envs: int = 8, *, mode: str = "joint", residual_scale: float = 2.0,
+                 seed: int = 0, reset_seeds=None, **options) -> None:
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if reset_seeds is not None and len(reset_seeds) != num_envs:
+            raise ValueError(f"reset_seeds must hold {num_envs} seeds, one per copy; got {len(reset_seeds)}")
+        if not residual_scale > 0:
+            raise ValueError(f"residual_scale must be > 0, got {residual_scale!r}")
+        options.setdefault("reference_info", mode == "residual")
+        self.mode = mode
+        self._ep = Episodes(scenario, num_envs, make_options(options), need_reference=mode == "residual")
+        self.scenario = self._ep.scenario
+        self.B, self.N, self.m = num_envs, self._ep.core.N, self._ep.core.m
+        self.scale = residual_scale if mode == "residual" else self.scenario.u_max
+        self.render_mode = None
+        self.seed_base, self.reset_seeds = int(seed), reset_seeds
+        if mode == "shared":
+            obs_dim, act_dim, n = self._ep.obs_layout.dim, self.m, self.B * self.N
+        else:
+            obs_dim, act_dim, n = self._ep.core.layout.dim, self.N * self.m, self.B
+        super().__init__(n, spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32),
+                         spaces.Box(-1.0, 1.0, (act_dim,), np.float32))
+        self._actions: np.ndarray | None = None
+        self._started = False
+
+    # ------------------------------------------------------------------ VecEnv API
+    def reset(self):
+        seeds = self._row_seeds()
+        self._ep.reset(seeds=seeds)
+        self._started = True
+        self._reset_seeds()
+        return self._observe()
+
+    def step_async(self, actions) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_wait() without step_async()")
+        a = self._actions.reshape(self.B, self.N, self.m).astype(np.float64) * self.scale
+        self._actions = None
+        rewards, terminated, truncated = self._ep.step(a, residual=self.mode == "residual")
+        #: the core's infos of this step, (B, N, ...) arrays, before finished copies are reset
+        self.step_infos = self._ep.infos
+        obs = self._observe()
+        done = terminated | truncated
+        n_per = self.N if self.mode == "shared" else 1
+        infos = [{} for _ in range(self.num_envs)]
+        rows = np.flatnonzero(done)
+        if rows.size:
+            for r in rows:
+                for k in range(r * n_per, (r + 1) * n_per):
+                    infos[k]["terminal_observation"] = obs[k].copy()
+                    infos[k]["TimeLimit.truncated"] = bool(truncated[r] and not terminated[r])
+            self._ep.reset(rows)                  # SB3: reset in the same step
+            fresh = self._observe()
+            idx = np.concatenate([np.arange(r * n_per, (r + 1) * n_per) for r in rows])
+            obs[idx] = fresh[idx]
+        if self.mode == "shared":
+            rew, dones = rewards.reshape(-1), np.repeat(done, self.N)
+        else:
+            rew, dones = rewards.sum(axis=1), done
+        return obs, rew.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name, indices=None):
+        return [getattr(self, attr_name)] * len(list(self._get_indices(indices)))
+
+    def set_attr(self, attr_name, value, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name, *method_args, indices=None, **method_kwargs):
+        return [getattr(self, method_name)(*method_args, **method_kwargs)
+                for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None):
+        return [False] * len(list(self._get_indices(indices)))
+
+    def get_images(self):
+        return [None] * self.num_envs
+
+    # ------------------------------------------------------------------ helpers
+    def reference_actions(self) -> np.ndarray:
+        """The reference controller's action for the current observations, in action units
+        (``[-1, 1]``, as the policy outputs them), shaped like a batch of actions.
+        Needs ``reference_info=True``; zeros in residual mode (the reference's own residual)."""
+        if self.mode == "residual":
+            return np.zeros((self.num_envs,) + self.action_space.shape, np.float32)
+        ref = self._ep.infos.get("reference_action")
+        if ref is None:
+            raise ValueError("create the env with reference_info=True to read the reference actions")
+        return (ref / self.scale).reshape(self.num_envs, -1).astype(np.float32)
+
+    def _row_seeds(self) -> list:
+        if self.reset_seeds is not None:
+            return list(self.reset_seeds)
+        if any(s is not None for s in self._seeds):  # model.set_random_seed() -> env.seed()
+            per = self.N if self.mode == "shared" else 1
+            return [self._seeds[r * per] for r in range(self.B)]
+        if not self._started:
+            return [self.seed_base + r for r in range(self.B)]
+        return [None] * self.B
+
+    def _observe(self) -> np.ndarray:
+        if self.mode == "shared":
+            return self._ep.local_observations().reshape(self.B * self.N, -1)
+        return self._ep.state().astype(np.float32)

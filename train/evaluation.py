@@ -1,0 +1,86 @@
+"""Scoring a model during training on held-out seeds, against the reference on the same seeds."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from formation_env import NashNSBBCPolicy
+
+
+def team_episodes(env, act) -> dict:
+    """One episode per copy of ``env`` (a FormationSB3VecEnv with ``reset_seeds``).
+
+    ``act(obs) -> actions`` in action units. Returns the mean team return (the players'
+    rewards summed: minus the game costs and the collision penalties), the mean summed game
+    cost and the share of copies with a contact.
+    """
+    obs = env.reset()
+    B, n_per = env.B, env.num_envs // env.B
+    ret, cost = np.zeros(B), np.zeros(B)
+    contact = np.zeros(B, bool)
+    live = np.ones(B, bool)
+    while live.any():
+        obs, rew, done, _ = env.step(act(obs))
+        inf = env.step_infos
+        step_cost = (inf["cost_formation"] + inf["cost_tracking"] + inf["cost_control"]).sum(axis=1)
+        ret += np.where(live, rew.reshape(B, n_per).sum(axis=1), 0.0)
+        cost += np.where(live, step_cost, 0.0)
+        contact |= live & (inf["obstacle_contact"] | inf["vehicle_contact"]).any(axis=1)
+        live &= ~done.reshape(B, n_per)[:, 0]
+    return {"team_return": float(ret.mean()), "game_cost": float(cost.mean()),
+            "contact_share": float(contact.mean())}
+
+
+def reference_score(env) -> dict:
+    """:func:`team_episodes` of the reference controller (residual mode: a zero residual)."""
+    if env.mode == "residual":
+        return team_episodes(env, lambda obs: np.zeros((env.num_envs,) + env.action_space.shape, np.float32))
+    ref = NashNSBBCPolicy(env.scenario)
+
+    def act(_obs):
+        u = ref(env._ep.state()) / env.scale
+        return np.clip(u.reshape(env.num_envs, -1), -1.0, 1.0).astype(np.float32)
+    return team_episodes(env, act)
+
+
+class HeldOutEval(BaseCallback):
+    """Every ``every`` steps: the model (deterministic) on the held-out copies of ``env``.
+
+    Logs ``eval/team_return``, ``eval/game_cost`` and ``eval/contact_share`` to TensorBoard
+    and appends them to ``csv_path`` (with the step count), the data of the learning curves.
+    """
+
+    def __init__(self, env, every: int, csv_path, normalize=None) -> None:
+        super().__init__()
+        self.env, self.every, self.csv_path, self.normalize = env, int(every), Path(csv_path), normalize
+        self._next = 0
+
+    def _on_training_start(self) -> None:
+        self._next = (self.num_timesteps // self.every + 1) * self.every if self.num_timesteps else 0
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._next += self.every
+            self.record()
+        return True
+
+    def record(self) -> dict:
+        norm = self.normalize
+
+        def act(obs):
+            o = norm.normalize_obs(obs) if norm is not None else obs
+            return self.model.predict(o, deterministic=True)[0]
+        score = team_episodes(self.env, act)
+        for k, v in score.items():
+            self.logger.record(f"eval/{k}", v)
+        new = not self.csv_path.exists()
+        with self.csv_path.open("a", newline="") as fh:
+            w = csv.writer(fh)
+            if new:
+                w.writerow(["steps", *score])
+            w.writerow([self.num_timesteps, *score.values()])
+        return score
