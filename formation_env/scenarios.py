@@ -21,7 +21,6 @@ from .nsb import NSBParams
 from .obstacles import Obstacle
 from .reference import Circle, StraightLine, Waypoints
 
-
 #: least surface-to-surface gap [m] between two vehicles at the start of an episode
 INITIAL_GAP = 0.1
 

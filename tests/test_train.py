@@ -9,7 +9,7 @@ pytest.importorskip("stable_baselines3")
 import torch as th  # noqa: E402
 
 import formation_env as fe  # noqa: E402
-from formation_env.evaluation import evaluate, read_rows  # noqa: E402
+from formation_env.evaluation import evaluate  # noqa: E402
 from train.adapters import FormationSB3VecEnv  # noqa: E402
 from train.bc import clone, collect  # noqa: E402
 from train.policies import trained_policy_factory  # noqa: E402
