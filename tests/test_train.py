@@ -95,7 +95,7 @@ def test_config_errors_are_named(tmp_path):
 def test_adapter_follows_the_vector_env_and_the_sb3_reset_convention():
     sc = "Formation-RandomObstacles-v0"
     B, T = 3, 12
-    sb3 = FormationSB3VecEnv(sc, B, mode="joint", seed=5, max_episode_steps=T)
+    sb3 = FormationSB3VecEnv(sc, B, mode="joint", seed=5, max_episode_steps=T, observation="state")
     gym_vec = fe.FormationVectorEnv(B, scenario=sc, max_episode_steps=T)
     obs = sb3.reset()
     ref, _ = gym_vec.reset(seed=5)
@@ -113,6 +113,14 @@ def test_adapter_follows_the_vector_env_and_the_sb3_reset_convention():
     for b in range(B):                                      # the final state in the info, a fresh one returned
         np.testing.assert_array_equal(infos[b]["terminal_observation"], ref[b].astype(np.float32))
         assert obs[b, -1] == 0.0                              # time of the new episode's first state
+
+
+def test_joint_local_observations_are_the_vehicles_side_by_side():
+    env = FormationSB3VecEnv("Formation-MovingObstacle-v0", 2, mode="joint")
+    obs = env.reset()
+    np.testing.assert_array_equal(obs.reshape(2, 10, -1), env._ep.local_observations())
+    with pytest.raises(ValueError, match="observation"):
+        FormationSB3VecEnv("Formation-MovingObstacle-v0", 2, mode="shared", observation="state")
 
 
 def test_shared_mode_gives_one_sample_per_vehicle():
@@ -137,3 +145,11 @@ def test_behaviour_cloning_fits_the_reference():
     clone(model, obs, act, epochs=20, progress=False)
     after = np.mean((model.predict(obs, deterministic=True)[0] - act) ** 2)
     assert after < 0.2 * before
+
+
+def test_learning_curves_are_drawn_from_the_eval_logs(tmp_path):
+    from train.curves import main as curves
+
+    train(_cfg(total_steps=2048), tmp_path / "a", progress=False)
+    assert curves([str(tmp_path / "a"), "--out", str(tmp_path / "c.png")]) == 0
+    assert (tmp_path / "c.png").stat().st_size > 10_000

@@ -3,9 +3,12 @@
 Modes
 -----
 ``joint``
-    One sub-env per copy of the scenario; the observation is the global state
-    (:mod:`formation_env.state`) and the action every vehicle's acceleration, flattened and
-    scaled to ``[-1, 1]`` (times ``u_max``). Reward: the team's summed reward.
+    One sub-env per copy of the scenario; the action is every vehicle's acceleration,
+    flattened and scaled to ``[-1, 1]`` (times ``u_max``). Reward: the team's summed reward.
+    The observation is, with ``observation="local"`` (default), every vehicle's local
+    observation (:mod:`formation_env.observations`) side by side, N times its length: all
+    relative quantities, which normalise well; with ``observation="state"``, the global
+    state (:mod:`formation_env.state`) of the Gymnasium env, with absolute positions and time.
 ``residual``
     As ``joint``, but the action (times ``residual_scale`` m/s^2) is added to the reference
     controller's command; the sum is limited to ±u_max (the actuator bound).
@@ -31,6 +34,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 from formation_env.episode import Episodes, make_options
 
 MODES = ("joint", "residual", "shared")
+OBSERVATIONS = ("local", "state")
 
 
 class FormationSB3VecEnv(VecEnv):
@@ -46,6 +50,8 @@ class FormationSB3VecEnv(VecEnv):
         m/s^2 per unit of residual action.
     seed : int
         Copy r's first episode is seeded ``seed + r``.
+    observation : {"local", "state"}
+        What a joint or residual policy observes (``shared`` is always local).
     reset_seeds : list of int, optional
         Seeds every ``reset()`` uses for the copies (one per copy).
     **options
@@ -53,9 +59,13 @@ class FormationSB3VecEnv(VecEnv):
     """
 
     def __init__(self, scenario, num_envs: int = 8, *, mode: str = "joint", residual_scale: float = 2.0,
-                 seed: int = 0, reset_seeds=None, **options) -> None:
+                 seed: int = 0, reset_seeds=None, observation: str = "local", **options) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if observation not in OBSERVATIONS or (mode == "shared" and observation != "local"):
+            raise ValueError(f"observation must be one of {OBSERVATIONS} ('local' in shared mode), "
+                             f"got {observation!r}")
+        self.observation = observation
         if reset_seeds is not None and len(reset_seeds) != num_envs:
             raise ValueError(f"reset_seeds must hold {num_envs} seeds, one per copy; got {len(reset_seeds)}")
         if not residual_scale > 0:
@@ -71,7 +81,8 @@ class FormationSB3VecEnv(VecEnv):
         if mode == "shared":
             obs_dim, act_dim, n = self._ep.obs_layout.dim, self.m, self.B * self.N
         else:
-            obs_dim, act_dim, n = self._ep.core.layout.dim, self.N * self.m, self.B
+            obs_dim = self._ep.core.layout.dim if observation == "state" else self.N * self._ep.obs_layout.dim
+            act_dim, n = self.N * self.m, self.B
         super().__init__(n, spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32),
                          spaces.Box(-1.0, 1.0, (act_dim,), np.float32))
         self._actions: np.ndarray | None = None
@@ -158,6 +169,6 @@ class FormationSB3VecEnv(VecEnv):
         return [None] * self.B
 
     def _observe(self) -> np.ndarray:
-        if self.mode == "shared":
-            return self._ep.local_observations().reshape(self.B * self.N, -1)
-        return self._ep.state().astype(np.float32)
+        if self.observation == "state":
+            return self._ep.state().astype(np.float32)
+        return self._ep.local_observations().reshape(self.num_envs, -1)

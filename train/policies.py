@@ -48,7 +48,9 @@ class TrainedPolicy(Policy):
         opt = EnvOptions()
         self._obs_layout = ObservationLayout(scenario.formation, opt.k_obstacles, opt.sensing_range)
         self._reference = NashNSBBCPolicy(scenario) if self.mode == "residual" else None
-        want = self._obs_layout.dim if self.mode == "shared" else self.layout.dim
+        self.observation = self.meta.get("observation", "state")
+        want = {"shared": self._obs_layout.dim, "local": self.layout.n * self._obs_layout.dim,
+                "state": self.layout.dim}["shared" if self.mode == "shared" else self.observation]
         if self.model.observation_space.shape != (want,):
             raise ValueError(f"{path} was trained on observations of shape {self.model.observation_space.shape}; "
                              f"{scenario.id} gives ({want},)")
@@ -66,12 +68,12 @@ class TrainedPolicy(Policy):
 
     def _act(self, states):
         B, N, m = states.shape[0], self.layout.n, self.layout.m
-        if self.mode == "shared":
+        if self.observation == "state" and self.mode != "shared":
+            obs = states.astype(np.float32)
+        else:  # local observations, per vehicle (shared) or side by side (joint, residual)
             s = self.layout.unpack(states)
             obs = self._obs_layout.build(s["p"], s["v"], s["p_d"], s["v_d"], s["obs_p"], s["obs_v"], s["obs_r"],
-                                         s["obs_present"]).reshape(B * N, -1)
-        else:
-            obs = states.astype(np.float32)
+                                         s["obs_present"]).reshape(B * N if self.mode == "shared" else B, -1)
         act, _ = self.model.predict(self._normalize(obs), deterministic=True)
         act = np.clip(np.asarray(act, dtype=float).reshape(B, N, m), -1.0, 1.0)   # the model's action space
         lim = self.scenario.u_max

@@ -47,6 +47,8 @@ class TrainConfig:
     ----------
     algo : {"ppo", "sac"}
     mode : {"joint", "residual", "shared"}
+    observation : {"local", "state"}
+        What a joint or residual policy observes (see :mod:`train.adapters`).
     scenario : str
     num_envs : int
         Copies of the scenario (``shared``: each gives N samples per step).
@@ -69,6 +71,7 @@ class TrainConfig:
 
     algo: str = "ppo"
     mode: str = "joint"
+    observation: str = "local"
     scenario: str = "Formation-RandomObstacles-v0"
     num_envs: int = 16
     total_steps: int = 200_000
@@ -126,7 +129,8 @@ class ProgressBar(BaseCallback):
 
 def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, reference_info: bool = False):
     return FormationSB3VecEnv(cfg.scenario, num_envs, mode=cfg.mode, residual_scale=cfg.residual_scale,
-                              seed=seed, reset_seeds=reset_seeds, collision_penalty=cfg.collision_penalty,
+                              seed=seed, reset_seeds=reset_seeds, observation=cfg.observation,
+                              collision_penalty=cfg.collision_penalty,
                               reference_info=reference_info or cfg.mode == "residual")
 
 
@@ -182,7 +186,7 @@ def train(cfg: TrainConfig, out, *, resume: bool = False, progress: bool = True)
     model.save(str(out / "model.zip"))
     if cfg.normalize:
         env.save(str(out / "vecnormalize.pkl"))
-    meta = {"algo": cfg.algo, "mode": cfg.mode, "scenario": cfg.scenario, "residual_scale": cfg.residual_scale,
+    meta = {"algo": cfg.algo, "mode": cfg.mode, "observation": cfg.observation, "scenario": cfg.scenario, "residual_scale": cfg.residual_scale,
             "normalize": cfg.normalize, "steps": int(model.num_timesteps), "seed": cfg.seed}
     (out / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
     return model
