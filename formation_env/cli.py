@@ -96,21 +96,23 @@ def _write_outputs(plotting, res, sid, avoid, args, out: Path) -> list[Path]:
 
 def resolve_policies(names: list[str]) -> tuple[dict, dict]:
     """Factories and descriptions of policy names: baselines (``baselines.BASELINES``) or
-    trained models as ``sb3:<path to model.zip>`` (needs the ``train`` extra)."""
+    trained models as ``sb3:<path to model.zip>`` (needs the ``train`` extra), optionally
+    labelled ``label=sb3:<path>``."""
     from baselines import BASELINES  # lazy: the suite's baselines, not the core's
 
     factories, descriptions = {}, {}
-    for name in names:
+    for spec in names:
+        name, _, target = spec.partition("=") if "=" in spec else (spec, "", spec)
         if name in factories:
             raise InvalidArgumentError(f"policy {name!r} is named twice")
-        if name.startswith("sb3:"):
+        if target.startswith("sb3:"):
             from train.policies import trained_policy_factory  # lazy: torch only for trained models
 
-            factories[name], descriptions[name] = trained_policy_factory(name[4:])
-        elif name in BASELINES:
-            factories[name], descriptions[name] = BASELINES[name]
+            factories[name], descriptions[name] = trained_policy_factory(target[4:])
+        elif target in BASELINES:
+            factories[name], descriptions[name] = BASELINES[target]
         else:
-            raise InvalidArgumentError(f"unknown policy {name!r}.{did_you_mean(name, BASELINES)} Known: "
+            raise InvalidArgumentError(f"unknown policy {target!r}.{did_you_mean(target, BASELINES)} Known: "
                                        f"{', '.join(BASELINES)}, or sb3:<model.zip>")
     return factories, descriptions
 
@@ -151,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=_cmd_run)
     ev = sub.add_parser("evaluate", help="evaluate policies on scenarios over seeds (resumable)")
     ev.add_argument("--policies", nargs="+", metavar="P",
-                    help="baseline names (default: every baseline) or sb3:<model.zip>")
+                    help="baseline names (default: every baseline) or [label=]sb3:<model.zip>")
     ev.add_argument("--scenarios", nargs="+", metavar="ID", help="scenario IDs (default: every one)")
     ev.add_argument("--seeds", type=int, default=20, help="number of seeds K (default 20)")
     ev.add_argument("--first-seed", type=int, default=0, help="seeds run from here (default 0)")

@@ -153,3 +153,12 @@ def test_learning_curves_are_drawn_from_the_eval_logs(tmp_path):
     train(_cfg(total_steps=2048), tmp_path / "a", progress=False)
     assert curves([str(tmp_path / "a"), "--out", str(tmp_path / "c.png")]) == 0
     assert (tmp_path / "c.png").stat().st_size > 10_000
+
+
+def test_a_trained_model_is_named_on_the_command_line(tmp_path, capsys):
+    from formation_env.cli import main as cli
+
+    train(_cfg(total_steps=1024), tmp_path / "run", progress=False)
+    assert cli(["evaluate", "--policies", f"mine=sb3:{tmp_path / 'run' / 'model.zip'}", "zero", "--scenarios",
+                "Formation-MovingObstacle-v0", "--seeds", "1", "--out", str(tmp_path / "ev"), "--no-figures"]) == 0
+    assert "| mine |" in capsys.readouterr().out

@@ -186,8 +186,9 @@ def train(cfg: TrainConfig, out, *, resume: bool = False, progress: bool = True)
     model.save(str(out / "model.zip"))
     if cfg.normalize:
         env.save(str(out / "vecnormalize.pkl"))
-    meta = {"algo": cfg.algo, "mode": cfg.mode, "observation": cfg.observation, "scenario": cfg.scenario, "residual_scale": cfg.residual_scale,
-            "normalize": cfg.normalize, "steps": int(model.num_timesteps), "seed": cfg.seed}
+    meta = {"algo": cfg.algo, "mode": cfg.mode, "observation": cfg.observation, "scenario": cfg.scenario,
+            "residual_scale": cfg.residual_scale, "normalize": cfg.normalize, "steps": int(model.num_timesteps),
+            "seed": cfg.seed}
     (out / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
     return model
 
