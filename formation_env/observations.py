@@ -57,13 +57,36 @@ class ObservationLayout:
         for i, n in enumerate(nbrs):
             self._nbr[i, :len(n)] = n
             self._nbr_mask[i, :len(n)] = True
-        # neighbour differences e_j - e_i as one product with a +1/-1/0 matrix (exact, and the
-        # same in every row whatever the batch size); padded slots are zero rows
-        diff = np.zeros((N, self.D, N))
+        # every entry but the obstacles' is F[a] - F[b] for one row's features
+        # F = [err (N 2m), v (N m), 0, 1]: two gathers and a subtraction (exact: x - 0, 1 - 0
+        # and the neighbour differences e_j - e_i), the same in every row whatever the batch size
+        m, zero, one = self.m, 3 * N * self.m, 3 * N * self.m + 1
+
+        def err(i, c):
+            return i * 2 * m + c
+
+        def vel(i, a):
+            return 2 * N * m + i * m + a
+
+        head, tail = [], []
         for i, n in enumerate(nbrs):
-            diff[i, np.arange(len(n)), n] = 1.0
-            diff[i, np.arange(len(n)), i] = -1.0
-        self._nbr_diff = diff.reshape(N * self.D, N)
+            a = [err(i, c) for c in range(m)] + [vel(i, c) for c in range(m)] + [err(i, m + c) for c in range(m)]
+            b = [zero] * (3 * m)
+            for j in range(self.D):
+                if j < len(n):
+                    a += [err(n[j], c) for c in range(2 * m)] + [one]
+                    b += [err(i, c) for c in range(2 * m)] + [zero]
+                else:
+                    a += [zero] * (2 * m + 1)
+                    b += [zero] * (2 * m + 1)
+            lead = i == formation.leader
+            a_tail = [err(i, c) if lead else zero for c in range(2 * m)] + [one if lead else zero]
+            head.append((a, b))
+            tail.append(a_tail)
+        self._split = len(head[0][0])                                   # where the obstacle slots go
+        self._gather_a = np.array([h[0] + t for h, t in zip(head, tail, strict=True)])     # (N, dim - k(2m+2))
+        self._gather_b = np.array([h[1] + [zero] * len(t) for h, t in zip(head, tail, strict=True)])
+        self._const = np.array([0.0, 1.0])
 
     @property
     def dim(self) -> int:
@@ -96,35 +119,24 @@ class ObservationLayout:
     def from_geometry(self, g: Geometry, v, obs_v, obs_r, obs_present) -> np.ndarray:
         """:meth:`build` from a state's :class:`~formation_env.geometry.Geometry` (computed once per step)."""
         B, N, m2 = g.err.shape
-        m, D, k = m2 // 2, self.D, self.k
-        out = np.zeros((B, N, self.dim), np.float32)       # written slice by slice: few calls
-        out[:, :, :m] = g.pos_err
-        out[:, :, m:2 * m] = v
-        out[:, :, 2 * m:3 * m] = g.vel_err
-        col = 3 * m
-        if D:  # neighbour j's error less one's own: (p_j - p_i) - (o_j - o_i) and v_j - v_i
-            nb = out[:, :, col:col + D * (2 * m + 1)].reshape(B, N, D, 2 * m + 1)
-            nb[..., :2 * m] = (self._nbr_diff @ g.err).reshape(B, N, D, 2 * m)
-            nb[..., 2 * m] = self._nbr_mask
-            col += D * (2 * m + 1)
+        m, k = m2 // 2, self.k
+        feat = np.concatenate([g.err.reshape(B, -1), v.reshape(B, -1), np.broadcast_to(self._const, (B, 2))], axis=1)
+        lin = feat[:, self._gather_a] - feat[:, self._gather_b]                           # (B, N, dim - k(2m+2))
+        parts = [lin[:, :, :self._split]]
         K = obs_v.shape[1]
         kk = min(k, K)
         if kk:
             rel = np.concatenate([g.obs_rel, obs_v[:, None] - v[:, :, None]], axis=3)   # (B, N, K, 2m)
             surface = g.obs_dist - obs_r[:, None]
             seen = obs_present[:, None] & (surface <= self.sensing_range)
-            radius = obs_r[:, None, :]
+            radius = np.broadcast_to(obs_r[:, None, :], (B, N, K))
             if K > 1:  # nearest first
                 order = np.argsort(np.where(seen, surface, np.inf), axis=2, kind="stable")[:, :, :kk]
                 bi, ni = np.arange(B)[:, None, None], np.arange(N)[None, :, None]
-                rel = rel[bi, ni, order]
-                radius, seen = np.broadcast_to(radius, (B, N, K))[bi, ni, order], seen[bi, ni, order]
-            ob = out[:, :, col:col + k * (2 * m + 2)].reshape(B, N, k, 2 * m + 2)
-            ob[:, :, :kk, :2 * m] = rel * seen[..., None]
-            ob[:, :, :kk, 2 * m] = radius * seen
-            ob[:, :, :kk, 2 * m + 1] = seen
-        col += k * (2 * m + 2)
-        lead = self.formation.leader
-        out[:, lead, col:col + 2 * m] = g.err[:, lead]
-        out[:, lead, -1] = 1.0
-        return out
+                rel, radius, seen = rel[bi, ni, order], radius[bi, ni, order], seen[bi, ni, order]
+            slots = np.concatenate([rel, radius[..., None], np.ones_like(radius[..., None])], axis=3) * seen[..., None]
+            parts.append(slots.reshape(B, N, kk * (2 * m + 2)))
+        if k > kk:
+            parts.append(np.zeros((B, N, (k - kk) * (2 * m + 2))))
+        parts.append(lin[:, :, self._split:])
+        return np.concatenate(parts, axis=2, dtype=np.float32)

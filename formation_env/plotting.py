@@ -218,8 +218,10 @@ def compare(results: dict, path=None):
     colors = _colors(first.p.shape[1])
     steps = _snapshot_steps(first, 2)
     win = slice(steps[0], steps[-1] + 1)
-    pts = np.vstack([r.p[win, :, :2].reshape(-1, 2) for r in results.values()])
-    lo, hi = pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0
+    # the window of the first run (the reference, as the suite orders them): a policy that
+    # drives the team away runs off the panel rather than shrinking every other one
+    pts = first.p[win, :, :2].reshape(-1, 2)
+    lo, hi = pts.min(axis=0) - 2.0, pts.max(axis=0) + 2.0
     for n, name in enumerate(names):
         res = results[name]
         ax = fig.add_subplot(grid[n // cols, n % cols])
@@ -267,10 +269,15 @@ def summary_scatter(points: dict, path=None, *, title: str = ""):
     fig = _figure(figsize=(7.5, 5.0), layout="constrained")
     ax = fig.add_subplot()
     cmap = matplotlib.colormaps["Reds"]
-    for name, (x, dx, y, dy, share) in points.items():
+    shown = {k: v for k, v in points.items() if v[0] <= 10.0}     # a team that flies apart is listed, not drawn
+    off = [k for k in points if k not in shown]
+    for n, (name, (x, dx, y, dy, share)) in enumerate(sorted(shown.items(), key=lambda kv: (kv[1][0], kv[1][2]))):
         ax.errorbar(x, y, xerr=dx, yerr=dy, fmt="o", ms=8, mfc=cmap(0.1 + 0.9 * share), mec="k",
                     ecolor="0.5", capsize=3)
-        ax.annotate(name, (x, y), textcoords="offset points", xytext=(6, 4), fontsize=8)
+        ax.annotate(name, (x, y), textcoords="offset points", xytext=(6, 4 if n % 2 == 0 else -11), fontsize=8)
+    if off:
+        ax.text(0.99, 0.01, "off the chart (formation RMS > 10 m): " + ", ".join(off), transform=ax.transAxes,
+                ha="right", va="bottom", fontsize=7)
     ax.axhline(0.0, color="r", lw=0.8, ls="--")
     ax.set_xscale("log")
     ax.set_xlabel("RMS formation error [m] (mean over episodes, 95% CI)")
