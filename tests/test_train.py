@@ -30,7 +30,7 @@ def _cfg(**kw):
 def test_every_training_mode_runs_and_its_model_goes_through_the_suite(tmp_path, algo, mode, bc):
     kw = SMALL if algo == "ppo" else {"learning_starts": 256, "batch_size": 64, "policy_kwargs": {"net_arch": [32, 32]}}
     cfg = _cfg(algo=algo, mode=mode, bc_samples=bc, bc_epochs=2, algo_kwargs=kw,
-               total_steps=2048 if algo == "ppo" else 600)
+               total_steps=2048)
     run = tmp_path / "run"
     model = train(cfg, run, progress=False)
     assert model.num_timesteps >= cfg.total_steps
