@@ -162,3 +162,19 @@ def test_a_trained_model_is_named_on_the_command_line(tmp_path, capsys):
     assert cli(["evaluate", "--policies", f"mine=sb3:{tmp_path / 'run' / 'model.zip'}", "zero", "--scenarios",
                 "Formation-MovingObstacle-v0", "--seeds", "1", "--out", str(tmp_path / "ev"), "--no-figures"]) == 0
     assert "| mine |" in capsys.readouterr().out
+
+
+def test_log_cost_reward_keeps_the_order_of_the_step_costs():
+    kw = dict(mode="joint", seed=3, max_episode_steps=50)
+    plain = FormationSB3VecEnv("Formation-MovingObstacle-v0", 2, **kw)
+    logged = FormationSB3VecEnv("Formation-MovingObstacle-v0", 2, reward="log_cost", **kw)
+    plain.reset(), logged.reset()
+    a = np.random.default_rng(0).uniform(-0.3, 0.3, (2, 20)).astype(np.float32)
+    _, r_plain, _, _ = plain.step(a)
+    _, r_log, _, _ = logged.step(a)
+    per_vehicle = plain.step_rewards                        # the same true rewards in both
+    np.testing.assert_array_equal(per_vehicle, logged.step_rewards)
+    np.testing.assert_allclose(r_log, -np.log1p(-per_vehicle / 0.1).sum(axis=1), rtol=1e-6)
+    np.testing.assert_allclose(r_plain, per_vehicle.sum(axis=1), rtol=1e-6)
+    with pytest.raises(ValueError, match="reward"):
+        FormationSB3VecEnv("Formation-MovingObstacle-v0", 2, reward="exp")

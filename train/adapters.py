@@ -18,6 +18,12 @@ Modes
     acceleration (times ``u_max``) and rewarded with its own reward, as SuperSuit's
     ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` would give, but batched.
 
+``reward="log_cost"`` trains on ``-log(1 + c / c0)`` of every vehicle's step cost
+``c = -r_i >= 0`` (its game cost of the step plus any collision penalty; ``c0`` = 0.1) instead
+of ``-c``: the same order of preference step by step, but a team that drifts away (costs grow
+with the square of the error) no longer swamps the return's scale. The evaluation suite
+always scores the game's own cost.
+
 Episodes end for the whole team; SB3's convention follows: a finished copy is reset in the
 same step, its last observation in ``infos[i]["terminal_observation"]`` and
 ``infos[i]["TimeLimit.truncated"]`` set on truncation. Copy r's first episode is seeded
@@ -35,6 +41,8 @@ from formation_env.episode import Episodes, make_options
 
 MODES = ("joint", "residual", "shared")
 OBSERVATIONS = ("local", "state")
+REWARDS = ("cost", "log_cost")
+LOG_COST_SCALE = 0.1  # c0 of reward="log_cost"
 
 
 class FormationSB3VecEnv(VecEnv):
@@ -52,6 +60,8 @@ class FormationSB3VecEnv(VecEnv):
         Copy r's first episode is seeded ``seed + r``.
     observation : {"local", "state"}
         What a joint or residual policy observes (``shared`` is always local).
+    reward : {"cost", "log_cost"}
+        The training reward (see the module docstring).
     reset_seeds : list of int, optional
         Seeds every ``reset()`` uses for the copies (one per copy).
     **options
@@ -59,13 +69,17 @@ class FormationSB3VecEnv(VecEnv):
     """
 
     def __init__(self, scenario, num_envs: int = 8, *, mode: str = "joint", residual_scale: float = 2.0,
-                 seed: int = 0, reset_seeds=None, observation: str = "local", **options) -> None:
+                 seed: int = 0, reset_seeds=None, observation: str = "local", reward: str = "cost",
+                 **options) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if observation not in OBSERVATIONS or (mode == "shared" and observation != "local"):
             raise ValueError(f"observation must be one of {OBSERVATIONS} ('local' in shared mode), "
                              f"got {observation!r}")
         self.observation = observation
+        if reward not in REWARDS:
+            raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+        self.reward = reward
         if reset_seeds is not None and len(reset_seeds) != num_envs:
             raise ValueError(f"reset_seeds must hold {num_envs} seeds, one per copy; got {len(reset_seeds)}")
         if not residual_scale > 0:
@@ -105,8 +119,10 @@ class FormationSB3VecEnv(VecEnv):
         a = self._actions.reshape(self.B, self.N, self.m).astype(np.float64) * self.scale
         self._actions = None
         rewards, terminated, truncated = self._ep.step(a, residual=self.mode == "residual")
-        #: the core's infos of this step, (B, N, ...) arrays, before finished copies are reset
-        self.step_infos = self._ep.infos
+        #: the core's infos and rewards of this step, (B, N, ...), before finished copies are reset
+        self.step_infos, self.step_rewards = self._ep.infos, rewards
+        if self.reward == "log_cost":
+            rewards = -np.log1p(-rewards / LOG_COST_SCALE)
         obs = self._observe()
         done = terminated | truncated
         n_per = self.N if self.mode == "shared" else 1

@@ -24,10 +24,10 @@ def team_episodes(env, act) -> dict:
     contact = np.zeros(B, bool)
     live = np.ones(B, bool)
     while live.any():
-        obs, rew, done, _ = env.step(act(obs))
-        inf = env.step_infos
+        obs, _, done, _ = env.step(act(obs))
+        inf, rew = env.step_infos, env.step_rewards          # the true rewards, whatever the training reward
         step_cost = (inf["cost_formation"] + inf["cost_tracking"] + inf["cost_control"]).sum(axis=1)
-        ret += np.where(live, rew.reshape(B, n_per).sum(axis=1), 0.0)
+        ret += np.where(live, rew.sum(axis=1), 0.0)
         cost += np.where(live, step_cost, 0.0)
         contact |= live & (inf["obstacle_contact"] | inf["vehicle_contact"]).any(axis=1)
         live &= ~done.reshape(B, n_per)[:, 0]

@@ -49,6 +49,8 @@ class TrainConfig:
     mode : {"joint", "residual", "shared"}
     observation : {"local", "state"}
         What a joint or residual policy observes (see :mod:`train.adapters`).
+    reward : {"cost", "log_cost"}
+        Training reward (see :mod:`train.adapters`); the held-out evaluation scores the game cost.
     scenario : str
     num_envs : int
         Copies of the scenario (``shared``: each gives N samples per step).
@@ -72,6 +74,7 @@ class TrainConfig:
     algo: str = "ppo"
     mode: str = "joint"
     observation: str = "local"
+    reward: str = "cost"
     scenario: str = "Formation-RandomObstacles-v0"
     num_envs: int = 16
     total_steps: int = 200_000
@@ -129,7 +132,7 @@ class ProgressBar(BaseCallback):
 
 def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, reference_info: bool = False):
     return FormationSB3VecEnv(cfg.scenario, num_envs, mode=cfg.mode, residual_scale=cfg.residual_scale,
-                              seed=seed, reset_seeds=reset_seeds, observation=cfg.observation,
+                              seed=seed, reset_seeds=reset_seeds, observation=cfg.observation, reward=cfg.reward,
                               collision_penalty=cfg.collision_penalty,
                               reference_info=reference_info or cfg.mode == "residual")
 
