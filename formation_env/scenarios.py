@@ -60,6 +60,7 @@ class RandomObstacles:
         """Draw the obstacles for one episode of ``duration`` [s] from ``rng``."""
         times = np.linspace(0.0, duration, int(duration / 0.25) + 1)
         out: list[Obstacle] = []
+        misses = 0
         for _ in range(1000 * self.count):
             if len(out) == self.count:
                 return tuple(out)
@@ -68,6 +69,11 @@ class RandomObstacles:
             if all(np.min(np.linalg.norm(path - (o.center + np.outer(times, o.velocity)), axis=1))
                    >= cand.radius + o.radius + self.gap for o in out):
                 out.append(cand)
+                misses = 0
+            else:
+                misses += 1
+                if misses == 200:  # the ones placed leave no room: start the set again
+                    out, misses = [], 0
         raise InvalidArgumentError(f"could not place {self.count} obstacles {self.gap} m apart in the "
                                    f"given ranges; widen x or y, or lower count or gap")
 

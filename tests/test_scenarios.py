@@ -168,3 +168,16 @@ def test_no_episode_starts_in_a_collision():
     with pytest.raises(ValueError, match="init_noise"):
         fe.get_scenario("Formation-Free-v0", init_noise=0.01, formation=fe.triangle(4, 0.1)).initial_state(
             np.random.default_rng(0))
+
+
+def test_random_obstacles_start_again_when_the_first_ones_leave_no_room():
+    sc = fe.get_scenario("Formation-RandomObstacles-v0")
+    times = np.arange(0, sc.duration, 0.25)
+    for seed in (3587, 3876, 8479):  # seeds whose first obstacles once left no room for the fourth
+        obs = sc.realize(np.random.default_rng(seed)).obstacles
+        assert len(obs) == sc.random_obstacles.count
+        for a in range(len(obs)):
+            for b in range(a):
+                d = np.linalg.norm(obs[a].center + np.outer(times, obs[a].velocity)
+                                   - obs[b].center - np.outer(times, obs[b].velocity), axis=1)
+                assert d.min() - obs[a].radius - obs[b].radius >= sc.random_obstacles.gap
