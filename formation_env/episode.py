@@ -125,9 +125,10 @@ class Episodes:
         costs = c.running_costs(u)
         c.step(u)
         obs_clear, veh_clear = c.clearances()
-        self._update_infos(np.arange(c.B), {k: dt * x for k, x in costs.items()}, u, obs_clear, veh_clear)
+        step_costs = {k: dt * x for k, x in costs.items()}                  # the infos' terms, x dt
+        self._update_infos(np.arange(c.B), step_costs, u, obs_clear, veh_clear)
         contact = self.infos["obstacle_contact"] | self.infos["vehicle_contact"]
-        rewards = -dt * (costs["formation"] + costs["tracking"] + costs["control"]) \
+        rewards = -(step_costs["formation"] + step_costs["tracking"] + step_costs["control"]) \
             - opt.collision_penalty * contact
         terminated = contact.any(axis=1) if opt.terminate_on_collision else np.zeros(c.B, bool)
         truncated = (c.steps >= c.max_episode_steps) & ~terminated

@@ -95,7 +95,7 @@ class FormationParallelEnv(ParallelEnv):
         rewards, terminated, truncated = self._ep.step(u[None])
         obs, infos = self._observations(), self._infos()
         r = rewards[0].tolist()
-        rew = {a: r[self._index[a]] for a in self.agents}
+        rew = dict(zip(self._by_index, r, strict=True))   # every agent is live until the team stops
         term = dict.fromkeys(self.agents, bool(terminated[0]))
         trunc = dict.fromkeys(self.agents, bool(truncated[0]))
         if terminated[0] or truncated[0]:
