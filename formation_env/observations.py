@@ -119,24 +119,33 @@ class ObservationLayout:
     def from_geometry(self, g: Geometry, v, obs_v, obs_r, obs_present) -> np.ndarray:
         """:meth:`build` from a state's :class:`~formation_env.geometry.Geometry` (computed once per step)."""
         B, N, m2 = g.err.shape
-        m, k = m2 // 2, self.k
-        feat = np.concatenate([g.err.reshape(B, -1), v.reshape(B, -1), np.broadcast_to(self._const, (B, 2))], axis=1)
-        lin = feat[:, self._gather_a] - feat[:, self._gather_b]                           # (B, N, dim - k(2m+2))
-        parts = [lin[:, :, :self._split]]
+        m, k, split = m2 // 2, self.k, self._split
+        feat = np.empty((B, 3 * N * m + 2))
+        feat[:, :N * m2] = g.err.reshape(B, -1)
+        feat[:, N * m2:-2] = v.reshape(B, -1)
+        feat[:, -2:] = self._const
+        lin = feat[:, self._gather_a]
+        lin -= feat[:, self._gather_b]                                                # (B, N, dim - k(2m+2))
+        # written in place into one float32 array (fewer temporaries than parts and a concatenation)
+        out = np.empty((B, N, self.dim), dtype=np.float32)
+        out[:, :, :split] = lin[:, :, :split]
+        end = split + k * (2 * m + 2)
+        out[:, :, end:] = lin[:, :, split:]
         K = obs_v.shape[1]
         kk = min(k, K)
         if kk:
-            rel = np.concatenate([g.obs_rel, obs_v[:, None] - v[:, :, None]], axis=3)   # (B, N, K, 2m)
             surface = g.obs_dist - obs_r[:, None]
-            seen = obs_present[:, None] & (surface <= self.sensing_range)
-            radius = np.broadcast_to(obs_r[:, None, :], (B, N, K))
+            seen = obs_present[:, None] & (surface <= self.sensing_range)               # (B, N, K)
+            slots = np.empty((B, N, K, 2 * m + 2))
+            slots[..., :m] = g.obs_rel
+            np.subtract(obs_v[:, None], v[:, :, None], out=slots[..., m:2 * m])
+            slots[..., 2 * m] = obs_r[:, None, :]
+            slots[..., 2 * m + 1] = 1.0
             if K > 1:  # nearest first
                 order = np.argsort(np.where(seen, surface, np.inf), axis=2, kind="stable")[:, :, :kk]
                 bi, ni = np.arange(B)[:, None, None], np.arange(N)[None, :, None]
-                rel, radius, seen = rel[bi, ni, order], radius[bi, ni, order], seen[bi, ni, order]
-            slots = np.concatenate([rel, radius[..., None], np.ones_like(radius[..., None])], axis=3) * seen[..., None]
-            parts.append(slots.reshape(B, N, kk * (2 * m + 2)))
-        if k > kk:
-            parts.append(np.zeros((B, N, (k - kk) * (2 * m + 2))))
-        parts.append(lin[:, :, self._split:])
-        return np.concatenate(parts, axis=2, dtype=np.float32)
+                slots, seen = slots[bi, ni, order], seen[bi, ni, order]
+            slots *= seen[..., None]
+            out[:, :, split:split + kk * (2 * m + 2)] = slots.reshape(B, N, kk * (2 * m + 2))
+        out[:, :, split + kk * (2 * m + 2):end] = 0.0
+        return out
