@@ -250,6 +250,19 @@ def _table(groups: dict, first: str) -> list[str]:
     return lines
 
 
+def _matrix(rows: Sequence[dict], policies: list, scenarios: list) -> list[str]:
+    """Scenarios by policies, each cell ``contact-free share · Σ J_i`` (mean ± CI half width)."""
+    lines = ["| scenario | " + " | ".join(policies) + " |", "|---|" + "---:|" * len(policies)]
+    for sid in scenarios:
+        cells = []
+        for p in policies:
+            g = [r for r in rows if r["policy"] == p and r["scenario"] == sid]
+            free = f"{100 * np.mean([_contact_free(r) for r in g]):.0f}%" if g else "–"
+            cells.append(f"{free} · {_pm([r['cost_total'] for r in g])}")
+        lines.append(f"| {sid} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def summarize(rows: Sequence[dict], descriptions: Mapping[str, str] | None = None) -> str:
     """The Markdown summary of a suite's rows (deterministic: wall times are a table apart)."""
     policies = list(dict.fromkeys(r["policy"] for r in rows))
@@ -266,6 +279,8 @@ def summarize(rows: Sequence[dict], descriptions: Mapping[str, str] | None = Non
         lines.append("")
     lines += ["## Over all scenarios\n"]
     lines += _table({p: [r for r in rows if r["policy"] == p] for p in policies}, "policy")
+    lines += ["\n## Per scenario: contact-free share · Σ J_i\n"]
+    lines += _matrix(rows, policies, scenarios)
     for sid in scenarios:
         lines += [f"\n## {sid}\n"]
         lines += _table({p: [r for r in rows if r["policy"] == p and r["scenario"] == sid] for p in policies},

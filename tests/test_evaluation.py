@@ -130,6 +130,9 @@ def test_summary_counts_and_marks_infinite_values():
     text = summarize(rows)
     line = next(x for x in text.splitlines() if x.startswith("| a |"))
     assert "| 50% |" in line and "| 1 ± 13 |" in line and "| 2 (1/2) |" in line
+    rows.append(dict(base, policy="b", scenario="S", seed=0, recovery_time=1.0, cost_total=4.0))
+    matrix = next(x for x in summarize(rows).splitlines() if x.startswith("| S |"))
+    assert matrix == "| S | 50% · 10 ± 0 | 100% · 4 |"     # scenario by policy: share · mean ± CI
 
 
 def test_perturbation_stays_in_its_documented_ranges():
