@@ -178,3 +178,19 @@ def test_log_cost_reward_keeps_the_order_of_the_step_costs():
     np.testing.assert_allclose(r_plain, per_vehicle.sum(axis=1), rtol=1e-6)
     with pytest.raises(ValueError, match="reward"):
         FormationSB3VecEnv("Formation-MovingObstacle-v0", 2, reward="exp")
+
+
+def test_a_residual_corrects_the_reference_it_was_trained_on(tmp_path):
+    run = tmp_path / "run"
+    train(_cfg(mode="residual", total_steps=256, eval_every=10_000), run, progress=False)
+    assert json.loads((run / "meta.json").read_text())["reference_avoid"] == "all"
+    tight = fe.get_scenario("Formation-StaticObstacleLeaderTight-v0")
+    assert tight.avoid == "leader"                                  # the scenario's own default differs
+    from train.policies import TrainedPolicy
+    policy = TrainedPolicy(tight, run / "model.zip")
+    assert policy._reference.avoid == "all"
+    env = fe.parallel_env(tight, reference_info=False)
+    env.reset(seed=0)
+    state = env.state()[None]
+    nominal = policy.act(state).u_nash                                  # the command the residual corrects
+    np.testing.assert_array_equal(nominal, fe.NashNSBBCPolicy(tight, avoid="all")(state))

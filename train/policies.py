@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from baselines.base import Policy
-from formation_env import NashNSBBCPolicy, ObservationLayout, PolicyStep
+from formation_env import NashNSBBCPolicy, ObservationLayout, PolicyStep, get_scenario
 from formation_env.episode import EnvOptions
 
 
@@ -47,7 +47,10 @@ class TrainedPolicy(Policy):
             self._obs_rms, self._clip, self._eps = vn.obs_rms, vn.clip_obs, vn.epsilon
         opt = EnvOptions()
         self._obs_layout = ObservationLayout(scenario.formation, opt.k_obstacles, opt.sensing_range)
-        self._reference = NashNSBBCPolicy(scenario) if self.mode == "residual" else None
+        # a residual corrects the reference it was trained on: that run's avoidance mode, not
+        # the evaluated scenario's default (which is "leader" in two thesis scenarios)
+        avoid = self.meta.get("reference_avoid") or get_scenario(self.meta["scenario"]).avoid
+        self._reference = NashNSBBCPolicy(scenario, avoid=avoid) if self.mode == "residual" else None
         self.observation = self.meta.get("observation", "state")
         want = {"shared": self._obs_layout.dim, "local": self.layout.n * self._obs_layout.dim,
                 "state": self.layout.dim}["shared" if self.mode == "shared" else self.observation]
