@@ -194,3 +194,21 @@ def test_a_residual_corrects_the_reference_it_was_trained_on(tmp_path):
     state = env.state()[None]
     nominal = policy.act(state).u_nash                                  # the command the residual corrects
     np.testing.assert_array_equal(nominal, fe.NashNSBBCPolicy(tight, avoid="all")(state))
+
+
+def test_shared_mode_matches_supersuit_over_the_pettingzoo_env():
+    """Second route for parameter sharing: SuperSuit's vector env over the PettingZoo env."""
+    ss = pytest.importorskip("supersuit")
+    sc = "Formation-MovingObstacle-v0"
+    theirs = ss.pettingzoo_env_to_vec_env_v1(fe.parallel_env(sc, reference_info=False))
+    ours = FormationSB3VecEnv(sc, 1, mode="shared", seed=3, collision_penalty=1.0)
+    obs, _ = theirs.reset(seed=3)
+    np.testing.assert_array_equal(ours.reset(), obs)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        a = rng.uniform(-1, 1, (10, 2)).astype(np.float32)
+        obs, rew, _, _, _ = theirs.step(a * np.float32(10.0))          # SuperSuit passes actions in m/s^2
+        o2, r2, _, _ = ours.step(a)
+        # the same up to float32 rounding of the scaled actions
+        np.testing.assert_allclose(o2, obs, rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(r2, rew, rtol=1e-5)
