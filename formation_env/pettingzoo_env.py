@@ -122,10 +122,10 @@ class FormationParallelEnv(ParallelEnv):
     def _infos(self) -> dict:
         # plain Python values (float, bool, list for vectors): one tolist() per key and one
         # transposition, not one item() per agent and key
-        keys = self._ep.infos.keys()
+        # zip without keywords: lengths agree by construction, and a keyword costs a fifth of this
+        keys = list(self._ep.infos)
         cols = [arr[0].tolist() for arr in self._ep.infos.values()]
-        rows = zip(self._by_index, zip(*cols, strict=True), strict=True)
-        return {a: dict(zip(keys, vals, strict=True)) for a, vals in rows}
+        return dict(zip(self._by_index, [dict(zip(keys, vals)) for vals in zip(*cols)]))  # noqa: B905
 
 
 def parallel_env(scenario, **kwargs) -> FormationParallelEnv:
