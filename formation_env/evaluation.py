@@ -226,7 +226,7 @@ def _pm(values) -> str:
 #: summary columns: (header, how to get it from a group of rows)
 SUMMARY_COLUMNS: tuple[tuple[str, Callable], ...] = (
     ("episodes", lambda g: str(len(g))),
-    ("contact-free", lambda g: f"{100 * np.mean([_contact_free(r) for r in g]):.0f}%"),
+    ("contact-free", lambda g: _free_share(g)),
     ("obstacle contacts", lambda g: _pm([r["obstacle_collisions"] for r in g])),
     ("vehicle contacts", lambda g: _pm([r["vehicle_collisions"] for r in g])),
     ("min obstacle clearance [m]", lambda g: _pm([r["min_obstacle_clearance"] for r in g])),
@@ -242,6 +242,10 @@ def _contact_free(row: dict) -> bool:
     return row["obstacle_collisions"] == 0 and row["vehicle_collisions"] == 0
 
 
+def _free_share(group: list) -> str:
+    return f"{100 * np.mean([_contact_free(r) for r in group]):.0f}%"
+
+
 def _table(groups: dict, first: str) -> list[str]:
     heads = [first] + [h for h, _ in SUMMARY_COLUMNS]
     lines = ["| " + " | ".join(heads) + " |", "|---|" + "---:|" * len(SUMMARY_COLUMNS)]
@@ -250,15 +254,14 @@ def _table(groups: dict, first: str) -> list[str]:
     return lines
 
 
-def _matrix(rows: Sequence[dict], policies: list, scenarios: list) -> list[str]:
+def _matrix(groups: Mapping[tuple, list], policies: list, scenarios: list) -> list[str]:
     """Scenarios by policies, each cell ``contact-free share · Σ J_i`` (mean ± CI half width)."""
     lines = ["| scenario | " + " | ".join(policies) + " |", "|---|" + "---:|" * len(policies)]
     for sid in scenarios:
         cells = []
         for p in policies:
-            g = [r for r in rows if r["policy"] == p and r["scenario"] == sid]
-            free = f"{100 * np.mean([_contact_free(r) for r in g]):.0f}%" if g else "–"
-            cells.append(f"{free} · {_pm([r['cost_total'] for r in g])}")
+            g = groups.get((p, sid), [])
+            cells.append(f"{_free_share(g) if g else '–'} · {_pm([r['cost_total'] for r in g])}")
         lines.append(f"| {sid} | " + " | ".join(cells) + " |")
     return lines
 
@@ -279,12 +282,14 @@ def summarize(rows: Sequence[dict], descriptions: Mapping[str, str] | None = Non
         lines.append("")
     lines += ["## Over all scenarios\n"]
     lines += _table({p: [r for r in rows if r["policy"] == p] for p in policies}, "policy")
+    groups: dict[tuple, list] = {}                       # (policy, scenario) -> rows, grouped once
+    for r in rows:
+        groups.setdefault((r["policy"], r["scenario"]), []).append(r)
     lines += ["\n## Per scenario: contact-free share · Σ J_i\n"]
-    lines += _matrix(rows, policies, scenarios)
+    lines += _matrix(groups, policies, scenarios)
     for sid in scenarios:
         lines += [f"\n## {sid}\n"]
-        lines += _table({p: [r for r in rows if r["policy"] == p and r["scenario"] == sid] for p in policies},
-                        "policy")
+        lines += _table({p: groups.get((p, sid), []) for p in policies}, "policy")
     lines += ["\n## Wall time per policy call (this machine; not part of the comparison)\n",
               "| policy | median [ms] | 90th percentile [ms] |", "|---|---:|---:|"]
     for p in policies:
