@@ -147,5 +147,6 @@ class ObservationLayout:
                 slots, seen = slots[bi, ni, order], seen[bi, ni, order]
             slots *= seen[..., None]
             out[:, :, split:split + kk * (2 * m + 2)] = slots.reshape(B, N, kk * (2 * m + 2))
-        out[:, :, split + kk * (2 * m + 2):end] = 0.0
+        if k > kk:  # slots no obstacle fills
+            out[:, :, split + kk * (2 * m + 2):end] = 0.0
         return out
