@@ -87,6 +87,13 @@ def resolve_scenario(scenario) -> Scenario:
     raise TypeError(f"scenario must be a registered ID or a Scenario, got {type(scenario).__name__}")
 
 
+#: the infos every step has, per vehicle (the reference's action and NSB flags come on top
+#: when the reference runs)
+INFO_KEYS = frozenset({"cost_formation", "cost_tracking", "cost_control", "obstacle_clearance",
+                       "vehicle_clearance", "obstacle_contact", "vehicle_contact", "slot_error",
+                       "applied_action"})
+
+
 class Episodes:
     """B rows of episodes of one scenario under the options of :class:`EnvOptions`."""
 

@@ -50,43 +50,51 @@ class ObservationLayout:
         self.k = int(k_obstacles)
         self.sensing_range = positive("sensing_range", sensing_range)
         N, self.m = formation.n_vehicles, formation.dim
-        nbrs = [formation.neighbours(i) for i in range(N)]
-        self.D = max((len(n) for n in nbrs), default=0)
-        self._nbr = np.zeros((N, self.D), dtype=int)
-        self._nbr_mask = np.zeros((N, self.D), dtype=bool)
-        for i, n in enumerate(nbrs):
-            self._nbr[i, :len(n)] = n
-            self._nbr_mask[i, :len(n)] = True
-        # every entry but the obstacles' is F[a] - F[b] for one row's features
-        # F = [err (N 2m), v (N m), 0, 1]: two gathers and a subtraction (exact: x - 0, 1 - 0
-        # and the neighbour differences e_j - e_i), the same in every row whatever the batch size
-        m, zero, one = self.m, 3 * N * self.m, 3 * N * self.m + 1
-
-        def err(i, c):
-            return i * 2 * m + c
-
-        def vel(i, a):
-            return 2 * N * m + i * m + a
-
-        head, tail = [], []
-        for i, n in enumerate(nbrs):
-            a = [err(i, c) for c in range(m)] + [vel(i, c) for c in range(m)] + [err(i, m + c) for c in range(m)]
-            b = [zero] * (3 * m)
-            for j in range(self.D):
-                if j < len(n):
-                    a += [err(n[j], c) for c in range(2 * m)] + [one]
-                    b += [err(i, c) for c in range(2 * m)] + [zero]
-                else:
-                    a += [zero] * (2 * m + 1)
-                    b += [zero] * (2 * m + 1)
-            lead = i == formation.leader
-            a_tail = [err(i, c) if lead else zero for c in range(2 * m)] + [one if lead else zero]
-            head.append((a, b))
-            tail.append(a_tail)
-        self._split = len(head[0][0])                                   # where the obstacle slots go
-        self._gather_a = np.array([h[0] + t for h, t in zip(head, tail, strict=True)])     # (N, dim - k(2m+2))
-        self._gather_b = np.array([h[1] + [zero] * len(t) for h, t in zip(head, tail, strict=True)])
+        self._nbrs = [formation.neighbours(i) for i in range(N)]
+        self.D = max((len(n) for n in self._nbrs), default=0)
+        self._indices: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._const = np.array([0.0, 1.0])
+
+    def _gathers(self, kk: int) -> tuple[np.ndarray, np.ndarray]:
+        """Indices ``(a, b)`` (N, dim) with ``obs[i] = F[a[i]] - F[b[i]]`` for ``kk`` filled slots.
+
+        F, one row's features: ``[err (N, 2m), v (N, m), slots (N, kk, 2m+2), 0, 1]``, the
+        slots already sorted and masked. Every entry is a difference of two features, exact
+        (``x - 0``, ``1 - 0``, and the neighbour terms ``e_j - e_i``), whatever the batch size.
+        """
+        if kk not in self._indices:
+            N, m, D, k, f = self.formation.n_vehicles, self.m, self.D, self.k, self.formation
+            w = 2 * m + 2
+            zero = 3 * N * m + N * kk * w
+            one = zero + 1
+
+            def err(i, c):
+                return i * 2 * m + c
+
+            def vel(i, a):
+                return 2 * N * m + i * m + a
+
+            a_all, b_all = [], []
+            for i, n in enumerate(self._nbrs):
+                a = [err(i, c) for c in range(m)] + [vel(i, c) for c in range(m)] + [err(i, m + c) for c in range(m)]
+                b = [zero] * (3 * m)
+                for j in range(D):
+                    if j < len(n):
+                        a += [err(n[j], c) for c in range(2 * m)] + [one]
+                        b += [err(i, c) for c in range(2 * m)] + [zero]
+                    else:
+                        a += [zero] * (2 * m + 1)
+                        b += [zero] * (2 * m + 1)
+                for j in range(k):
+                    a += [3 * N * m + (i * kk + j) * w + e for e in range(w)] if j < kk else [zero] * w
+                    b += [zero] * w
+                lead = i == f.leader
+                a += [err(i, c) if lead else zero for c in range(2 * m)] + [one if lead else zero]
+                b += [zero] * (2 * m + 1)
+                a_all.append(a)
+                b_all.append(b)
+            self._indices[kk] = (np.array(a_all), np.array(b_all))
+        return self._indices[kk]
 
     @property
     def dim(self) -> int:
@@ -119,34 +127,29 @@ class ObservationLayout:
     def from_geometry(self, g: Geometry, v, obs_v, obs_r, obs_present) -> np.ndarray:
         """:meth:`build` from a state's :class:`~formation_env.geometry.Geometry` (computed once per step)."""
         B, N, m2 = g.err.shape
-        m, k, split = m2 // 2, self.k, self._split
-        feat = np.empty((B, 3 * N * m + 2))
+        m, K = m2 // 2, obs_v.shape[1]
+        kk, w = min(self.k, K), m2 + 2
+        a, b = self._gathers(kk)
+        feat = np.empty((B, 3 * N * m + N * kk * w + 2))
         feat[:, :N * m2] = g.err.reshape(B, -1)
-        feat[:, N * m2:-2] = v.reshape(B, -1)
+        feat[:, N * m2:3 * N * m] = v.reshape(B, -1)
         feat[:, -2:] = self._const
-        lin = feat[:, self._gather_a]
-        lin -= feat[:, self._gather_b]                                                # (B, N, dim - k(2m+2))
-        # written in place into one float32 array (fewer temporaries than parts and a concatenation)
-        out = np.empty((B, N, self.dim), dtype=np.float32)
-        out[:, :, :split] = lin[:, :, :split]
-        end = split + k * (2 * m + 2)
-        out[:, :, end:] = lin[:, :, split:]
-        K = obs_v.shape[1]
-        kk = min(k, K)
         if kk:
             surface = g.obs_dist - obs_r[:, None]
             seen = obs_present[:, None] & (surface <= self.sensing_range)               # (B, N, K)
-            slots = np.empty((B, N, K, 2 * m + 2))
+            # the slots are written straight into the features when no sorting is needed
+            into = feat[:, 3 * N * m:-2].reshape(B, N, kk, w)
+            slots = into if K == 1 else np.empty((B, N, K, w))
             slots[..., :m] = g.obs_rel
-            np.subtract(obs_v[:, None], v[:, :, None], out=slots[..., m:2 * m])
-            slots[..., 2 * m] = obs_r[:, None, :]
-            slots[..., 2 * m + 1] = 1.0
-            if K > 1:  # nearest first
+            np.subtract(obs_v[:, None], v[:, :, None], out=slots[..., m:m2])
+            slots[..., m2] = obs_r[:, None, :]
+            slots[..., m2 + 1] = 1.0
+            if K == 1:
+                into *= seen[..., None]
+            else:  # nearest first
                 order = np.argsort(np.where(seen, surface, np.inf), axis=2, kind="stable")[:, :, :kk]
                 bi, ni = np.arange(B)[:, None, None], np.arange(N)[None, :, None]
-                slots, seen = slots[bi, ni, order], seen[bi, ni, order]
-            slots *= seen[..., None]
-            out[:, :, split:split + kk * (2 * m + 2)] = slots.reshape(B, N, kk * (2 * m + 2))
-        if k > kk:  # slots no obstacle fills
-            out[:, :, split + kk * (2 * m + 2):end] = 0.0
-        return out
+                np.multiply(slots[bi, ni, order], seen[bi, ni, order][..., None], out=into)
+        # take is faster than fancy indexing here, and a float64 difference cast afterwards faster
+        # than a ufunc writing float32 (same values: one rounding to float32 either way)
+        return (feat.take(a, axis=1) - feat.take(b, axis=1)).astype(np.float32)

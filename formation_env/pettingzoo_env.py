@@ -16,7 +16,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from .episode import Episodes, make_options
+from .episode import INFO_KEYS, Episodes, make_options
 from .errors import InvalidArgumentError, ShapeError
 from .rendering import RENDER_MODES, LazyRenderer
 
@@ -82,8 +82,8 @@ class FormationParallelEnv(ParallelEnv):
             raise InvalidArgumentError(f"actions must name every live agent once: missing {missing}, "
                                        f"unknown {unknown}")
         m = self.scenario.formation.dim
-        try:  # one call for the usual case; the loop below names a bad action
-            u = np.array([actions[a] for a in self._by_index], dtype=np.float64)
+        try:  # one call for the usual case (the core converts to float64); the loop below names a bad action
+            u = np.array([actions[a] for a in self._by_index])
         except (ValueError, TypeError):
             u = None
         if u is None or u.shape != (len(self._by_index), m):
@@ -120,12 +120,22 @@ class FormationParallelEnv(ParallelEnv):
         return dict(zip(self._by_index, self._ep.local_observations()[0], strict=True))
 
     def _infos(self) -> dict:
-        # plain Python values (float, bool, list for vectors): one tolist() per key and one
-        # transposition, not one item() per agent and key
-        # zip without keywords: lengths agree by construction, and a keyword costs a fifth of this
-        keys = list(self._ep.infos)
-        cols = [arr[0].tolist() for arr in self._ep.infos.values()]
-        return dict(zip(self._by_index, [dict(zip(keys, vals)) for vals in zip(*cols)]))  # noqa: B905
+        # plain Python values (float, bool, list for vectors): one tolist() per key, then one dict
+        # literal per agent (half the time of dict(zip(keys, values)) over transposed columns)
+        cols = {k: arr[0].tolist() for k, arr in self._ep.infos.items()}
+        cf, ct, cc = cols["cost_formation"], cols["cost_tracking"], cols["cost_control"]
+        oc, vc, ok, vk = cols["obstacle_clearance"], cols["vehicle_clearance"], cols["obstacle_contact"], \
+            cols["vehicle_contact"]
+        se, aa = cols["slot_error"], cols["applied_action"]
+        out = {a: {"cost_formation": cf[i], "cost_tracking": ct[i], "cost_control": cc[i],
+                   "obstacle_clearance": oc[i], "vehicle_clearance": vc[i], "obstacle_contact": ok[i],
+                   "vehicle_contact": vk[i], "slot_error": se[i], "applied_action": aa[i]}
+               for i, a in enumerate(self._by_index)}
+        if len(cols) > len(INFO_KEYS):  # the reference's action and NSB flags
+            for k in [k for k in cols if k not in INFO_KEYS]:
+                for i, a in enumerate(self._by_index):
+                    out[a][k] = cols[k][i]
+        return out
 
 
 def parallel_env(scenario, **kwargs) -> FormationParallelEnv:

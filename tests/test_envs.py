@@ -102,6 +102,23 @@ def test_reference_driving_pettingzoo_reproduces_simulate():
     np.testing.assert_array_equal(infos["vehicle_3"]["reference_action"], fe.NashNSBBCPolicy(sc)(sc2.state())[3])
 
 
+@pytest.mark.parametrize("reference_info", [True, False])
+def test_pettingzoo_infos_are_the_episode_arrays(reference_info):
+    env = fe.parallel_env("Formation-AppearingSmallObstacle-v0", reference_info=reference_info)
+    env.reset(seed=1)
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        _, _, _, _, infos = env.step({a: rng.uniform(-10, 10, 2) for a in env.agents})
+        arrays = env._ep.infos
+        assert ("reference_action" in arrays) == reference_info
+        for a in env.possible_agents:
+            i = int(a.split("_")[1])
+            assert list(infos[a]) == list(arrays)                       # every key, in the same order
+            for k, arr in arrays.items():
+                assert type(infos[a][k]) is type(arr[0, i].tolist())    # plain Python values
+                np.testing.assert_array_equal(infos[a][k], arr[0, i])
+
+
 def test_gym_residual_zero_is_the_reference():
     sid = "Formation-MovingObstacle-v0"
     sc = fe.get_scenario(sid)
@@ -270,12 +287,13 @@ def _observation_by_hand(lay, f, p, v, p_d, v_d, obs_p, obs_v, obs_r, present):
     return np.array(out)
 
 
+@pytest.mark.parametrize("K", [1, 4])      # one obstacle (no sorting) and several (nearest first)
 @pytest.mark.parametrize("k", [1, 2, 5])
-def test_observations_match_a_hand_computation(k):
+def test_observations_match_a_hand_computation(k, K):
     f = fe.triangle(3)
     lay = fe.ObservationLayout(f, k_obstacles=k, sensing_range=2.5)
     rng = np.random.default_rng(k)
-    B, N, K = 4, f.n_vehicles, 4
+    B, N = 4, f.n_vehicles
     p = f.offsets + rng.normal(scale=0.3, size=(B, N, 2))
     # slots of one reference per row, as the core's: p_d = ref + offsets, one v_d for every vehicle
     v, p_d = rng.normal(size=(B, N, 2)), f.offsets + rng.normal(size=(B, 1, 2))
