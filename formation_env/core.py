@@ -15,7 +15,7 @@ import numpy as np
 from . import obstacles as obstacle_arrays
 from .dynamics import step as zoh_step
 from .errors import InvalidArgumentError, ShapeError
-from .geometry import Geometry, geometry, sq_norm
+from .geometry import Geometry, geometry, norm
 from .scenarios import Scenario
 from .state import StateLayout
 
@@ -251,5 +251,5 @@ class BatchCore:
 
     def slot_errors(self) -> np.ndarray:
         """Distance of every vehicle from its desired slot [m], (B, N)."""
-        return np.sqrt(sq_norm(self.geometry().pos_err))
+        return norm(self.geometry().pos_err)
 

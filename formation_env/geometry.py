@@ -48,12 +48,19 @@ def geometry(p, v, p_d, v_d, obs_p, *, vehicle_distances: bool = False) -> Geome
     err = np.concatenate([p - p_d, v - v_d], axis=-1)
     if not vehicle_distances:
         rel = obs_p[:, None] - p[:, :, None]
-        return Geometry(err, rel, np.sqrt(sq_norm(rel)))
+        return Geometry(err, rel, norm(rel))
     # vehicles and obstacles as one set of points: one difference and one root for both
     N = p.shape[1]
     rel = np.concatenate([p, obs_p], axis=1)[:, None] - p[:, :, None]               # (B, N, N + K, m)
-    dist = np.sqrt(sq_norm(rel))
+    dist = norm(rel)
     return Geometry(err, rel[:, :, N:], dist[:, :, N:], dist[:, :, :N])
+
+
+def norm(x: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last (short) axis: ``hypot`` in the plane (one call), else the root of :func:`sq_norm`."""
+    if x.shape[-1] == 2:
+        return np.hypot(x[..., 0], x[..., 1])
+    return np.sqrt(sq_norm(x))
 
 
 def sq_norm(x: np.ndarray) -> np.ndarray:
