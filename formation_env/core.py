@@ -125,7 +125,6 @@ class BatchCore:
     def _derived(self) -> tuple:
         """Everything that follows from the time alone, computed once per step."""
         if self._cache_version != self._version:
-            t = self.t
             p_tab, v_tab, a_tab = self._desired_table()
             arrays = {"center": self.obs_center, "velocity": self.obs_velocity, "appear": self.obs_appear}
             if self.B == 1 and self.steps[0] < len(p_tab):  # one row: tables of the episode, plain indexing
@@ -135,6 +134,7 @@ class BatchCore:
                     self._obs_table = obstacle_arrays.at_time(arrays, np.arange(len(p_tab))[:, None] * self.scenario.dt)
                 pos, present = self._obs_table[0][k], self._obs_table[2][k]
             else:
+                t = self.t
                 if self.steps.max() < len(p_tab):
                     p_d, v_d, a_ref = p_tab[self.steps], v_tab[self.steps], a_tab[self.steps]
                 else:  # stepped past the episode length (allowed; truncation is the caller's)

@@ -119,7 +119,6 @@ class Episodes:
     # ------------------------------------------------------------------ transitions
     def reset(self, rows=None, seeds=None, rngs=None) -> None:
         self.core.reset(rows, seeds, rngs)
-        rows = np.arange(self.core.B) if rows is None else np.atleast_1d(rows)
         zero = np.zeros((self.core.B, self.core.N))
         self._update_infos(rows, {"formation": zero, "tracking": zero, "control": zero})
 
@@ -133,15 +132,23 @@ class Episodes:
         c.step(u)
         obs_clear, veh_clear = c.clearances()
         step_costs = {k: dt * x for k, x in costs.items()}                  # the infos' terms, x dt
-        self._update_infos(np.arange(c.B), step_costs, u, obs_clear, veh_clear)
+        self._update_infos(None, step_costs, u, obs_clear, veh_clear)
         contact = self.infos["obstacle_contact"] | self.infos["vehicle_contact"]
-        rewards = -(step_costs["formation"] + step_costs["tracking"] + step_costs["control"]) \
-            - opt.collision_penalty * contact
-        terminated = contact.any(axis=1) if opt.terminate_on_collision else np.zeros(c.B, bool)
-        truncated = (c.steps >= c.max_episode_steps) & ~terminated
+        rewards = step_costs["formation"] + step_costs["tracking"]
+        rewards += step_costs["control"]
+        np.negative(rewards, out=rewards)
+        if opt.collision_penalty:
+            rewards -= opt.collision_penalty * contact
+        truncated = c.steps >= c.max_episode_steps
+        if opt.terminate_on_collision:
+            terminated = contact.any(axis=1)
+            truncated &= ~terminated
+        else:
+            terminated = np.zeros(c.B, bool)
         return rewards, terminated, truncated
 
     def _update_infos(self, rows, costs, applied=None, obs_clear=None, veh_clear=None) -> None:
+        """Infos of the current state; ``rows`` (None: all) are updated, the others kept."""
         c = self.core
         if obs_clear is None:
             obs_clear, veh_clear = c.clearances()
@@ -155,7 +162,7 @@ class Episodes:
         if self.with_reference:
             out = self.reference.act(c.state())
             new["reference_action"], new["nsb_active"] = out.u, out.nsb_active
-        if len(rows) == c.B or not self.infos:  # fresh arrays every step: callers may keep them
+        if rows is None or not self.infos:  # fresh arrays every step: callers may keep them
             self.infos = new
         else:
             chosen = np.isin(np.arange(c.B), rows)
