@@ -7,6 +7,7 @@ and :class:`~formation_env.core.BatchCore` keeps the result until the state chan
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -49,15 +50,26 @@ def geometry(p, v, p_d, v_d, obs_p, *, vehicle_distances: bool = False) -> Geome
     if not vehicle_distances:
         rel = obs_p[:, None] - p[:, :, None]
         return Geometry(err, rel, norm(rel))
-    # vehicles and obstacles as one set of points: one difference and one root for both
-    N = p.shape[1]
-    rel = np.concatenate([p, obs_p], axis=1)[:, None] - p[:, :, None]               # (B, N, N + K, m)
+    # vehicles and obstacles as one set of points: one difference and one root for both; two
+    # flat gathers are cheaper than a 4-D broadcast for these small arrays (same values)
+    B, N, m = p.shape
+    pts = np.concatenate([p, obs_p], axis=1)                                        # (B, N + K, m)
+    M = pts.shape[1]
+    rel = (pts.take(_pairs(N, M, 1), axis=1) - pts.take(_pairs(N, M, 0), axis=1)).reshape(B, N, M, m)
     dist = norm(rel)
     return Geometry(err, rel[:, :, N:], dist[:, :, N:], dist[:, :, :N])
 
 
+@functools.cache
+def _pairs(N: int, M: int, which: int) -> np.ndarray:
+    """Flat indices of the pairs (i < N, j < M), row i major: the i's (``which = 0``) or the j's."""
+    out = np.repeat(np.arange(N), M) if which == 0 else np.tile(np.arange(M), N)
+    out.setflags(write=False)
+    return out
+
+
 def norm(x: np.ndarray) -> np.ndarray:
-    """Euclidean norm over the last (short) axis: ``hypot`` in the plane (one call), else the root of :func:`sq_norm`."""
+    """Euclidean norm over the last (short) axis: ``hypot`` in the plane (one call), else via :func:`sq_norm`."""
     if x.shape[-1] == 2:
         return np.hypot(x[..., 0], x[..., 1])
     return np.sqrt(sq_norm(x))
