@@ -79,6 +79,8 @@ class BatchCore:
         self._cache: tuple = ()
         self._geometry_version = -1
         self._geometry: Geometry | None = None
+        self._surface_version = -1
+        self._surface: np.ndarray | None = None
         self._table: tuple | None = None
         self._obs_table: tuple | None = None
 
@@ -162,6 +164,15 @@ class BatchCore:
             self._geometry_version = self._version
         return self._geometry
 
+    def surfaces(self) -> np.ndarray:
+        """Distance from every vehicle's centre to every obstacle's surface, (B, N, K); ``inf``
+        for an obstacle not present. Computed once per state (contacts and observations)."""
+        if self._surface_version != self._version:
+            surface = self.geometry().obs_dist - self.obs_radius[:, None, :]
+            self._surface = np.where(self.obstacles()[2][:, None, :], surface, np.inf)
+            self._surface_version = self._version
+        return self._surface
+
     def state(self) -> np.ndarray:
         """The global state of every row, (B, state_dim) float64 (see :mod:`formation_env.state`)."""
         p_d, v_d, a_ref = self.desired()
@@ -231,8 +242,7 @@ class BatchCore:
         """
         rv, p, B, N, m = self.scenario.vehicle_radius, self.p, self.B, self.N, self.m
         if self.K:
-            d = self.geometry().obs_dist - self.obs_radius[:, None, :] - rv            # (B, N, K)
-            obs = np.minimum.reduce(np.where(self.obstacles()[2][:, None, :], d, np.inf), axis=2)
+            obs = np.minimum.reduce(self.surfaces() - rv, axis=2)                     # absent: inf
         else:
             obs = np.full((B, N), np.inf)
         if N < 2:

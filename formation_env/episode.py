@@ -114,7 +114,7 @@ class Episodes:
     def local_observations(self) -> np.ndarray:
         c = self.core
         _, ov, pres = c.obstacles()
-        return self.obs_layout.from_geometry(c.geometry(), c.v, ov, c.obs_radius, pres)
+        return self.obs_layout.from_geometry(c.geometry(), c.v, ov, c.obs_radius, pres, c.surfaces())
 
     # ------------------------------------------------------------------ transitions
     def reset(self, rows=None, seeds=None, rngs=None) -> None:

@@ -124,8 +124,12 @@ class ObservationLayout:
         """
         return self.from_geometry(geometry(p, v, p_d, v_d, obs_p), v, obs_v, obs_r, obs_present)
 
-    def from_geometry(self, g: Geometry, v, obs_v, obs_r, obs_present) -> np.ndarray:
-        """:meth:`build` from a state's :class:`~formation_env.geometry.Geometry` (computed once per step)."""
+    def from_geometry(self, g: Geometry, v, obs_v, obs_r, obs_present, surface=None) -> np.ndarray:
+        """:meth:`build` from a state's :class:`~formation_env.geometry.Geometry` (computed once per step).
+
+        ``surface``: the vehicles' distances to the obstacles' surfaces, ``inf`` where absent,
+        (B, N, K), as :meth:`~formation_env.core.BatchCore.surfaces` gives; computed if None.
+        """
         B, N, m2 = g.err.shape
         m, K = m2 // 2, obs_v.shape[1]
         kk, w = min(self.k, K), m2 + 2
@@ -135,8 +139,9 @@ class ObservationLayout:
         feat[:, N * m2:3 * N * m] = v.reshape(B, -1)
         feat[:, -2:] = self._const
         if kk:
-            surface = g.obs_dist - obs_r[:, None]
-            seen = obs_present[:, None] & (surface <= self.sensing_range)               # (B, N, K)
+            if surface is None:
+                surface = np.where(obs_present[:, None], g.obs_dist - obs_r[:, None], np.inf)
+            seen = surface <= self.sensing_range                                         # (B, N, K)
             # the slots are written straight into the features when no sorting is needed
             into = feat[:, 3 * N * m:-2].reshape(B, N, kk, w)
             slots = into if K == 1 else np.empty((B, N, K, w))
