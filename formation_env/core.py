@@ -73,7 +73,6 @@ class BatchCore:
         self._rows_T = np.vstack([f.incidence.T, np.zeros((1, N)), np.eye(N)[lead]])  # (q + 2, N), ±1/0
         self._tails = np.array([e[0] for e in f.edges] + [0, lead], dtype=int)
         self._heads = np.array([e[1] for e in f.edges] + [0, lead], dtype=int)
-        self._self_inf = np.where(np.eye(N, dtype=bool), np.inf, 0.0)                  # (N, N)
         self._version = 0
         self._cache_version = -1
         self._cache: tuple = ()
@@ -222,7 +221,7 @@ class BatchCore:
         else:
             dq = np.take(err, self._heads, axis=1) - np.take(err, self._tails, axis=1)
             dq[:, -1] = err[:, self.scenario.formation.leader]
-        per = np.take(np.add.reduce(dq * dq, axis=2) * self._lam, self._incident, axis=1)   # (B, N, deg + 1)
+        per = (np.add.reduce(dq * dq, axis=2) * self._lam).take(self._incident, axis=1)     # (B, N, deg + 1)
         edges = per[:, :, :-1]
         # the same order of additions for every batch size: short axes (< 8) are summed in
         # order by numpy; longer ones (pairwise) slice by slice
@@ -249,7 +248,7 @@ class BatchCore:
             return obs, np.full((B, N), np.inf)
         g = self.geometry()
         if g.veh_dist is not None:  # small batches: distances of the geometry, few calls
-            return obs, np.minimum.reduce(g.veh_dist + self._self_inf, axis=2) - 2 * rv
+            return obs, np.minimum.reduce(g.veh_dist, axis=2) - 2 * rv
         # large batches: one vehicle at a time keeps the temporaries at (B, N)
         x = [p[:, :, a] for a in range(m)]
         best = np.full((B, N), np.inf)

@@ -24,8 +24,9 @@ class Geometry(NamedTuple):
         ``c_k - p_i``: obstacle centres relative to each vehicle.
     obs_dist : ndarray (B, N, K)
         ``|c_k - p_i|``: centre distances.
-    veh_dist : ndarray (B, N, N) or None
-        ``|p_j - p_i|``, when asked for (small batches: it is B N^2 entries).
+    veh_dist : ndarray (B, N, N - 1) or None
+        ``|p_j - p_i|`` to every other vehicle j (in index order, j != i), when asked for
+        (small batches: it is B N^2 entries).
     """
 
     err: np.ndarray
@@ -50,22 +51,24 @@ def geometry(p, v, p_d, v_d, obs_p, *, vehicle_distances: bool = False) -> Geome
     if not vehicle_distances:
         rel = obs_p[:, None] - p[:, :, None]
         return Geometry(err, rel, norm(rel))
-    # vehicles and obstacles as one set of points: one difference and one root for both; two
-    # flat gathers are cheaper than a 4-D broadcast for these small arrays (same values)
+    # the other vehicles and the obstacles as one set of points: one difference and one root for
+    # both; two flat gathers are cheaper than a 4-D broadcast for these small arrays (same values)
     B, N, m = p.shape
     pts = np.concatenate([p, obs_p], axis=1)                                        # (B, N + K, m)
-    M = pts.shape[1]
-    rel = (pts.take(_pairs(N, M, 1), axis=1) - pts.take(_pairs(N, M, 0), axis=1)).reshape(B, N, M, m)
+    M = pts.shape[1] - 1
+    i, j = _pairs(N, M + 1)
+    rel = (pts.take(j, axis=1) - pts.take(i, axis=1)).reshape(B, N, M, m)           # (B, N, N - 1 + K, m)
     dist = norm(rel)
-    return Geometry(err, rel[:, :, N:], dist[:, :, N:], dist[:, :, :N])
+    return Geometry(err, rel[:, :, N - 1:], dist[:, :, N - 1:], dist[:, :, :N - 1])
 
 
 @functools.cache
-def _pairs(N: int, M: int, which: int) -> np.ndarray:
-    """Flat indices of the pairs (i < N, j < M), row i major: the i's (``which = 0``) or the j's."""
-    out = np.repeat(np.arange(N), M) if which == 0 else np.tile(np.arange(M), N)
-    out.setflags(write=False)
-    return out
+def _pairs(N: int, M: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat indices ``(i, j)`` of the pairs i < N, j < M, j != i, row i major."""
+    i, j = np.nonzero(~np.eye(N, M, dtype=bool))
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
 
 
 def norm(x: np.ndarray) -> np.ndarray:
