@@ -13,6 +13,10 @@ Cases, all with 10 agents, interleaved and repeated (medians reported):
   obstacle distances, nothing else.
 
 Random actions are drawn before timing and cycled, so the sampler's speed is not measured.
+Each case is timed next to the peers it is compared to, in an order that flips every repeat;
+a ratio is the median over repeats of the two rates measured in the same repeat (the speed of
+this kind of machine drifts by up to 2x over tens of seconds, which a ratio of medians taken
+far apart in time does not cancel).
 Needs the ``bench`` extra (vmas, mpe2) for the peers; missing peers are skipped.
 """
 
@@ -175,52 +179,75 @@ def main() -> None:
     args = ap.parse_args()
     from formation_env.progress import Progress
 
-    cases = {"formation_env PettingZoo, random": lambda: fe_parallel(False),
-             "formation_env PettingZoo, reference": lambda: fe_parallel(True)}
-    for B in args.sizes:
-        cases[f"formation_env vector B={B}, random"] = lambda B=B: fe_vector(B, False)
-        cases[f"formation_env vector B={B}, reference"] = lambda B=B: fe_vector(B, True)
-    cases[f"numpy floor B={max(args.sizes)}"] = lambda: numpy_floor(max(args.sizes))
-    peers = {"MPE2 simple_spread": lambda: mpe2_case("simple_spread_v3"),
-             "MPE2 simple_formation": lambda: mpe2_case("simple_formation_v1")}
-    for B in args.sizes:
-        peers[f"VMAS navigation B={B}"] = lambda B=B: vmas_case(B)
-    steppers, skipped = {}, []
-    for name, make in {**cases, **peers}.items():
-        try:
-            steppers[name] = make()
-        except ImportError as exc:
-            skipped.append(f"{name} ({exc.name} missing; pip install -e '.[bench]')")
-    samples = {name: [] for name in steppers}
-    with Progress(args.repeats * len(steppers), "measuring") as bar:
-        for _ in range(args.repeats):
-            for name, step in steppers.items():  # interleaved: a slow spell hits every case
-                samples[name].append(_timed(step, args.seconds))
-                bar.update()
+    # groups: each case with the peers it is compared to, timed next to each other in every
+    # repeat (the machine's speed drifts by up to 2x over tens of seconds, so a ratio is taken
+    # within a repeat and its median over repeats reported); the order flips every repeat
+    sizes, top = args.sizes, max(args.sizes)
+    groups = [{"formation_env PettingZoo, random": lambda: fe_parallel(False),
+               "formation_env PettingZoo, reference": lambda: fe_parallel(True),
+               "MPE2 simple_spread": lambda: mpe2_case("simple_spread_v3"),
+               "MPE2 simple_formation": lambda: mpe2_case("simple_formation_v1")}]
+    for B in sizes:
+        group = {f"formation_env vector B={B}, random": lambda B=B: fe_vector(B, False),
+                 f"formation_env vector B={B}, reference": lambda B=B: fe_vector(B, True),
+                 f"VMAS navigation B={B}": lambda B=B: vmas_case(B)}
+        if B == top:
+            group[f"numpy floor B={top}"] = lambda: numpy_floor(top)
+        groups.append(group)
+    steppers, skipped = [], []
+    for group in groups:
+        made = {}
+        for name, make in group.items():
+            try:
+                made[name] = make()
+            except ImportError as exc:
+                skipped.append(f"{name} ({exc.name} missing; pip install -e '.[bench]')")
+        steppers.append(made)
+    names = [name for made in steppers for name in made]
+    samples = {name: [] for name in names}
+    with Progress(args.repeats * len(names), "measuring") as bar:
+        for r in range(args.repeats):
+            for made in steppers[::1 - 2 * (r % 2)]:
+                for name, step in list(made.items())[::1 - 2 * (r % 2)]:
+                    samples[name].append(_timed(step, args.seconds))
+                    bar.update()
     med = {k: statistics.median(v) for k, v in samples.items()}
     memory = {f"vector B={max(args.sizes)}, {'reference' if r else 'random'}": peak_memory_mb(max(args.sizes), r)
               for r in (False, True)}
 
     def ratio(a, b):
-        return f"{med[a] / med[b]:.1f}×" if a in med and b in med else "–"
+        """Median over repeats of a's rate over b's, both timed in the same repeat."""
+        if a not in samples or b not in samples:
+            return None
+        return statistics.median(x / y for x, y in zip(samples[a], samples[b], strict=True))
 
+    def fmt(x):
+        return "–" if x is None else f"{x:.1f}×"
+
+    ratios, of_medians = {}, {}
     rows = ["| case | env steps/s (median) | min – max | vs MPE2 spread | vs VMAS same B | vs numpy floor |",
             "|---|---:|---:|---:|---:|---:|"]
-    for name in steppers:
+    for name in names:
         lo, hi = min(samples[name]), max(samples[name])
-        vm = next((f"VMAS navigation B={B}" for B in args.sizes if name.endswith(f"B={B}, random")
-                   or name.endswith(f"B={B}, reference")), None)
-        floor = f"numpy floor B={max(args.sizes)}"
-        big = f"B={max(args.sizes)}," in name
-        rows.append(f"| {name} | {med[name]:,.0f} | {lo:,.0f} – {hi:,.0f} | "
-                    f"{ratio(name, 'MPE2 simple_spread') if 'PettingZoo' in name else '–'} | "
-                    f"{ratio(name, vm) if vm else '–'} | {ratio(name, floor) if big else '–'} |")
+        B = next((B for B in sizes if f"vector B={B}," in name), None)
+        r = {"MPE2 simple_spread": ratio(name, "MPE2 simple_spread") if "PettingZoo" in name else None,
+             "VMAS same B": ratio(name, f"VMAS navigation B={B}") if B else None,
+             "numpy floor": ratio(name, f"numpy floor B={top}") if B == top else None}
+        peers = {"MPE2 simple_spread": "MPE2 simple_spread", "VMAS same B": f"VMAS navigation B={B}",
+                 "numpy floor": f"numpy floor B={top}"}
+        if any(v is not None for v in r.values()):
+            ratios[name] = {k: v for k, v in r.items() if v is not None}
+            of_medians[name] = {k: med[name] / med[peers[k]] for k in ratios[name]}
+        rows.append(f"| {name} | {med[name]:,.0f} | {lo:,.0f} – {hi:,.0f} | {fmt(r['MPE2 simple_spread'])} | "
+                    f"{fmt(r['VMAS same B'])} | {fmt(r['numpy floor'])} |")
     print("\n".join(rows))
     print("\npeak memory (tracemalloc): " + ", ".join(f"{k}: {v:.0f} MB" for k, v in memory.items()))
     for s in skipped:
         print("skipped:", s)
     with open(args.json, "w") as fh:
-        json.dump({"samples": samples, "median": med, "peak_memory_mb": memory, "skipped": skipped,
+        json.dump({"samples": samples, "median": med, "paired_ratio_median": ratios,
+                   "ratio_of_medians": of_medians,
+                   "peak_memory_mb": memory, "skipped": skipped,
                    "repeats": args.repeats, "seconds": args.seconds, "machine": platform.platform(),
                    "python": platform.python_version()}, fh, indent=2)
     print(f"\nwrote {args.json}")
