@@ -22,7 +22,8 @@ def test_throughput_script_runs_and_pairs_its_ratios(tmp_path):
     assert "formation_env vector B=4, reference" in s and "numpy floor B=4" in s
     # a ratio is the median of the per-repeat ratios (second route: by hand from the samples)
     got = data["paired_ratio_median"]["formation_env vector B=4, random"]
-    want = statistics.median(a / b for a, b in zip(s["formation_env vector B=4, random"], s["numpy floor B=4"], strict=True))
+    ours, floor = s["formation_env vector B=4, random"], s["numpy floor B=4"]
+    want = statistics.median(a / b for a, b in zip(ours, floor, strict=True))
     assert got["numpy floor"] == want
     for name, peers in data["paired_ratio_median"].items():   # only our cases have peers
         assert name.startswith("formation_env") and peers
