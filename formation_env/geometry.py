@@ -72,9 +72,11 @@ def _pairs(N: int, M: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def norm(x: np.ndarray) -> np.ndarray:
-    """Euclidean norm over the last (short) axis: ``hypot`` in the plane (one call), else via :func:`sq_norm`."""
-    if x.shape[-1] == 2:
-        return np.hypot(x[..., 0], x[..., 1])
+    """Euclidean norm over the last (short) axis.
+
+    The root of :func:`sq_norm`, not ``np.hypot``: hypot saves a call on small arrays but is a
+    scalar libm call per entry, 6-8 % of a vector-env step at B = 4,096.
+    """
     return np.sqrt(sq_norm(x))
 
 
