@@ -1,6 +1,6 @@
 """Environment steps per second of formation_env against its peers, measured side by side.
 
-    python benchmarks/throughput.py [--repeats 5] [--seconds 1.0] [--sizes 1 64 1024 4096] [--json FILE]
+    python benchmarks/throughput.py [--repeats 9] [--seconds 0.5] [--sizes 1 64 1024 4096] [--json FILE]
 
 Cases, all with 10 agents, interleaved and repeated (medians reported):
 
@@ -172,8 +172,8 @@ def peak_memory_mb(B: int, reference: bool) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--seconds", type=float, default=1.0, help="timing window per case and repeat")
+    ap.add_argument("--repeats", type=int, default=9)
+    ap.add_argument("--seconds", type=float, default=0.5, help="timing window per case and repeat")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 4096])
     ap.add_argument("--json", default="benchmarks/throughput.json")
     args = ap.parse_args()
@@ -183,14 +183,15 @@ def main() -> None:
     # repeat (the machine's speed drifts by up to 2x over tens of seconds, so a ratio is taken
     # within a repeat and its median over repeats reported); the order flips every repeat
     sizes, top = args.sizes, max(args.sizes)
+    # (the peer sits between the two cases compared to it)
     groups = [{"formation_env PettingZoo, random": lambda: fe_parallel(False),
-               "formation_env PettingZoo, reference": lambda: fe_parallel(True),
                "MPE2 simple_spread": lambda: mpe2_case("simple_spread_v3"),
+               "formation_env PettingZoo, reference": lambda: fe_parallel(True),
                "MPE2 simple_formation": lambda: mpe2_case("simple_formation_v1")}]
     for B in sizes:
         group = {f"formation_env vector B={B}, random": lambda B=B: fe_vector(B, False),
-                 f"formation_env vector B={B}, reference": lambda B=B: fe_vector(B, True),
-                 f"VMAS navigation B={B}": lambda B=B: vmas_case(B)}
+                 f"VMAS navigation B={B}": lambda B=B: vmas_case(B),
+                 f"formation_env vector B={B}, reference": lambda B=B: fe_vector(B, True)}
         if B == top:
             group[f"numpy floor B={top}"] = lambda: numpy_floor(top)
         groups.append(group)
