@@ -164,8 +164,10 @@ class BatchCore:
         return self._geometry
 
     def surfaces(self) -> np.ndarray:
-        """Distance from every vehicle's centre to every obstacle's surface, (B, N, K); ``inf``
-        for an obstacle not present. Computed once per state (contacts and observations)."""
+        """Distances from every vehicle's centre to every obstacle's surface, (B, N, K). Read-only use.
+
+        ``inf`` for an obstacle not present; computed once per state (contacts and observations).
+        """
         if self._surface_version != self._version:
             surface = self.geometry().obs_dist - self.obs_radius[:, None, :]
             self._surface = np.where(self.obstacles()[2][:, None, :], surface, np.inf)
