@@ -123,6 +123,13 @@ def test_joint_local_observations_are_the_vehicles_side_by_side():
         FormationSB3VecEnv("Formation-MovingObstacle-v0", 2, mode="shared", observation="state")
 
 
+def test_reference_avoid_names_the_reference_the_env_runs():
+    tight = "Formation-StaticObstacleLeaderTight-v0"           # its scenario's reference avoids with the leader
+    assert FormationSB3VecEnv(tight, 1, mode="residual").reference_avoid == "leader"
+    assert FormationSB3VecEnv(tight, 1, mode="residual", reference_avoid="all").reference_avoid == "all"
+    assert FormationSB3VecEnv(tight, 1, mode="joint", reference_info=False).reference_avoid is None
+
+
 def test_shared_mode_gives_one_sample_per_vehicle():
     env = FormationSB3VecEnv("Formation-MovingObstacle-v0", 2, mode="shared", reference_info=True)
     obs = env.reset()

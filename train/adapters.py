@@ -163,6 +163,12 @@ class FormationSB3VecEnv(VecEnv):
         return [None] * self.num_envs
 
     # ------------------------------------------------------------------ helpers
+    @property
+    def reference_avoid(self) -> str | None:
+        """Avoidance mode of the reference controller the env runs (None if it runs none)."""
+        ref = self._ep.reference
+        return None if ref is None else ref.avoid
+
     def reference_actions(self) -> np.ndarray:
         """The reference controller's action for the current observations, in action units
         (``[-1, 1]``, as the policy outputs them), shaped like a batch of actions.

@@ -191,7 +191,7 @@ def train(cfg: TrainConfig, out, *, resume: bool = False, progress: bool = True)
         env.save(str(out / "vecnormalize.pkl"))
     meta = {"algo": cfg.algo, "mode": cfg.mode, "observation": cfg.observation, "scenario": cfg.scenario,
             "residual_scale": cfg.residual_scale, "normalize": cfg.normalize, "steps": int(model.num_timesteps),
-            "reference_avoid": venv.venv._ep.reference.avoid if venv.venv._ep.reference is not None else None,
+            "reference_avoid": venv.venv.reference_avoid,
             "seed": cfg.seed}
     (out / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
     return model
