@@ -262,5 +262,6 @@ class BatchCore:
 
     def slot_errors(self) -> np.ndarray:
         """Distance of every vehicle from its desired slot [m], (B, N)."""
-        return norm(self.geometry().pos_err)
+        g = self.geometry()
+        return norm(g.pos_err) if g.slot_dist is None else g.slot_dist
 

@@ -137,8 +137,8 @@ class Episodes:
         rewards = step_costs["formation"] + step_costs["tracking"]
         rewards += step_costs["control"]
         np.negative(rewards, out=rewards)
-        if opt.collision_penalty:
-            rewards -= opt.collision_penalty * contact
+        if opt.collision_penalty:  # where=: no product with a bool array (the same values)
+            np.subtract(rewards, opt.collision_penalty, out=rewards, where=contact)
         truncated = c.steps >= c.max_episode_steps
         if opt.terminate_on_collision:
             terminated = contact.any(axis=1)

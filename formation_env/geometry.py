@@ -27,12 +27,15 @@ class Geometry(NamedTuple):
     veh_dist : ndarray (B, N, N - 1) or None
         ``|p_j - p_i|`` to every other vehicle j (in index order, j != i), when asked for
         (small batches: it is B N^2 entries).
+    slot_dist : ndarray (B, N) or None
+        ``|p_i - p_d,i|``, with ``veh_dist`` (the same computation).
     """
 
     err: np.ndarray
     obs_rel: np.ndarray
     obs_dist: np.ndarray
     veh_dist: np.ndarray | None = None
+    slot_dist: np.ndarray | None = None
 
     @property
     def pos_err(self) -> np.ndarray:
@@ -51,24 +54,26 @@ def geometry(p, v, p_d, v_d, obs_p, *, vehicle_distances: bool = False) -> Geome
     if not vehicle_distances:
         rel = obs_p[:, None] - p[:, :, None]
         return Geometry(err, rel, norm(rel))
-    # the other vehicles and the obstacles as one set of points: one difference and one root for
-    # both; two flat gathers are cheaper than a 4-D broadcast for these small arrays (same values)
+    # the other vehicles, the obstacles and the own slot as one set of points: one difference and
+    # one root for all; two flat gathers are cheaper than a 4-D broadcast at these sizes (same values)
     B, N, m = p.shape
-    pts = np.concatenate([p, obs_p], axis=1)                                        # (B, N + K, m)
-    M = pts.shape[1] - 1
-    i, j = _pairs(N, M + 1)
-    rel = (pts.take(j, axis=1) - pts.take(i, axis=1)).reshape(B, N, M, m)           # (B, N, N - 1 + K, m)
+    K = obs_p.shape[1]
+    pts = np.concatenate([p, obs_p, p_d], axis=1)                                   # (B, 2N + K, m)
+    i, j = _pairs(N, K)
+    rel = (pts.take(j, axis=1) - pts.take(i, axis=1)).reshape(B, N, N + K, m)       # others, obstacles, slot
     dist = norm(rel)
-    return Geometry(err, rel[:, :, N - 1:], dist[:, :, N - 1:], dist[:, :, :N - 1])
+    return Geometry(err, rel[:, :, N - 1:-1], dist[:, :, N - 1:-1], dist[:, :, :N - 1], dist[:, :, -1])
 
 
 @functools.cache
-def _pairs(N: int, M: int) -> tuple[np.ndarray, np.ndarray]:
-    """Flat indices ``(i, j)`` of the pairs i < N, j < M, j != i, row i major."""
-    i, j = np.nonzero(~np.eye(N, M, dtype=bool))
-    i.setflags(write=False)
-    j.setflags(write=False)
-    return i, j
+def _pairs(N: int, K: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat indices ``(i, j)`` into ``[p (N), obstacles (K), slots (N)]``, row i major: for every
+    vehicle i the other vehicles, the obstacles, then its own slot."""
+    j = [[b for b in range(N) if b != a] + list(range(N, N + K)) + [N + K + a] for a in range(N)]
+    out = np.repeat(np.arange(N), N + K), np.array(j, dtype=np.intp).reshape(-1)
+    for x in out:
+        x.setflags(write=False)
+    return out
 
 
 def norm(x: np.ndarray) -> np.ndarray:
