@@ -180,10 +180,10 @@ def main() -> None:
     from formation_env.progress import Progress
 
     # groups: each case with the peers it is compared to, timed next to each other in every
-    # repeat (the machine's speed drifts by up to 2x over tens of seconds, so a ratio is taken
-    # within a repeat and its median over repeats reported); the order flips every repeat
+    # repeat, the peer between the two cases compared to it (the machine's speed drifts by up to
+    # 2x over tens of seconds, so a ratio is taken within a repeat and its median over repeats
+    # reported); the order flips every repeat
     sizes, top = args.sizes, max(args.sizes)
-    # (the peer sits between the two cases compared to it)
     groups = [{"formation_env PettingZoo, random": lambda: fe_parallel(False),
                "MPE2 simple_spread": lambda: mpe2_case("simple_spread_v3"),
                "formation_env PettingZoo, reference": lambda: fe_parallel(True),

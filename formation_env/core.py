@@ -15,7 +15,7 @@ import numpy as np
 from . import obstacles as obstacle_arrays
 from .dynamics import step as zoh_step
 from .errors import InvalidArgumentError, ShapeError
-from .geometry import Geometry, geometry, norm
+from .geometry import Geometry, geometry, norm, surface_distances
 from .scenarios import Scenario
 from .state import StateLayout
 
@@ -169,8 +169,7 @@ class BatchCore:
         ``inf`` for an obstacle not present; computed once per state (contacts and observations).
         """
         if self._surface_version != self._version:
-            surface = self.geometry().obs_dist - self.obs_radius[:, None, :]
-            self._surface = np.where(self.obstacles()[2][:, None, :], surface, np.inf)
+            self._surface = surface_distances(self.geometry().obs_dist, self.obs_radius, self.obstacles()[2])
             self._surface_version = self._version
         return self._surface
 

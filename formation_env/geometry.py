@@ -76,6 +76,14 @@ def _pairs(N: int, K: int) -> tuple[np.ndarray, np.ndarray]:
     return out
 
 
+def surface_distances(obs_dist, obs_r, present) -> np.ndarray:
+    """Distances (B, N, K) from the vehicles' centres to the obstacles' surfaces, ``inf`` where absent.
+
+    ``obs_dist`` (B, N, K) as :class:`Geometry` has it, radii and presence (B, K).
+    """
+    return np.where(present[:, None, :], obs_dist - obs_r[:, None, :], np.inf)
+
+
 def norm(x: np.ndarray) -> np.ndarray:
     """Euclidean norm over the last (short) axis.
 

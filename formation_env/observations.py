@@ -28,7 +28,7 @@ import numpy as np
 from ._validate import positive
 from .errors import InvalidArgumentError
 from .formation import Formation
-from .geometry import Geometry, geometry
+from .geometry import Geometry, geometry, surface_distances
 
 
 class ObservationLayout:
@@ -140,7 +140,7 @@ class ObservationLayout:
         feat[:, -2:] = self._const
         if kk:
             if surface is None:
-                surface = np.where(obs_present[:, None], g.obs_dist - obs_r[:, None], np.inf)
+                surface = surface_distances(g.obs_dist, obs_r, obs_present)
             seen = surface <= self.sensing_range                                         # (B, N, K)
             # the slots are written straight into the features when no sorting is needed
             into = feat[:, 3 * N * m:-2].reshape(B, N, kk, w)
