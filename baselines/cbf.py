@@ -39,9 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from formation_env import InvalidArgumentError, NashNSBBCPolicy, PolicyStep
-
-from .base import Policy
+from formation_env import NASH_NSB_PRESETS, InvalidArgumentError, NashNSBBCPolicy, Policy, PolicyStep
 
 
 @dataclass(frozen=True)
@@ -167,11 +165,15 @@ class NashCBFPolicy(Policy):
 
     def __init__(self, scenario, params: CBFParams | None = None) -> None:
         super().__init__(scenario)
-        self.nominal = NashNSBBCPolicy(scenario, avoid="none")
+        self.nominal = NashNSBBCPolicy(scenario, params=NASH_NSB_PRESETS["nash"])
         self.safety = CBFSafetyFilter(scenario, params)
 
     def reset(self) -> None:
         self.nominal.reset()
+
+    def safety_radius(self, obs_r):
+        """The barrier's distance ``r + r_v + margin`` from an obstacle's centre."""
+        return np.asarray(obs_r) + self.scenario.vehicle_radius + self.safety.params.margin
 
     def _act(self, states):
         s = self.layout.unpack(states)
@@ -184,4 +186,4 @@ class NashCBFPolicy(Policy):
         self.safety.last_slack = slack
         modified = np.abs(u - u_nom).max(axis=-1) > 1e-6
         saturated = np.abs(u).max(axis=-1) >= self.scenario.u_max
-        return PolicyStep(u=u, u_nash=u_nom, nsb_active=modified, saturated=saturated)
+        return PolicyStep(u=u, u_nominal=u_nom, safety_active=modified, saturated=saturated)

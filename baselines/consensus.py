@@ -29,9 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formation_env import InvalidArgumentError, PolicyStep
-
-from .base import Policy
+from formation_env import InvalidArgumentError, Policy, PolicyStep
 
 
 @dataclass(frozen=True)
@@ -100,7 +98,7 @@ class ConsensusAPFPolicy(Policy):
         force += self._push(q, dist, rho, on, P.eta_v, P.rho_0v, P.rho_min)
         active |= on.any(axis=2)
         u, saturated = self._saturate(u_nom + force)
-        return PolicyStep(u=u, u_nash=u_nom, nsb_active=active, saturated=saturated)
+        return PolicyStep(u=u, u_nominal=u_nom, safety_active=active, saturated=saturated)
 
     @staticmethod
     def _push(q, dist, rho, on, eta, rho_0, rho_min):

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from formation_env import PolicyStep
-
-from .base import Policy
+from formation_env import Policy, PolicyStep
 
 
 class ZeroPolicy(Policy):
@@ -18,7 +16,7 @@ class ZeroPolicy(Policy):
         B, (N, m) = states.shape[0], (self.layout.n, self.layout.m)
         u = np.zeros((B, N, m))
         none = np.zeros((B, N), bool)
-        return PolicyStep(u=u, u_nash=u, nsb_active=none, saturated=none)
+        return PolicyStep(u=u, u_nominal=u, safety_active=none, saturated=none)
 
 
 class RandomPolicy(Policy):
@@ -48,4 +46,4 @@ class RandomPolicy(Policy):
         lim = self.scenario.u_max
         u = self._rng.uniform(-lim, lim, size=(B, N, m))
         none = np.zeros((B, N), bool)
-        return PolicyStep(u=u, u_nash=u, nsb_active=none, saturated=none)
+        return PolicyStep(u=u, u_nominal=u, safety_active=none, saturated=none)

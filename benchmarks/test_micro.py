@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import formation_env as fe
-from formation_env.core import BatchCore
+from formation_env.sim.core import BatchCore
 
 SC = fe.get_scenario("Formation-MovingObstacle-v0")
 

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 import formation_env as fe
-from formation_env.observations import ObservationLayout
+from formation_env.envs.observations import ObservationLayout
 
 HERE = Path(__file__).parent / "envs"
 
@@ -48,7 +48,8 @@ def page(sid: str) -> str:
     figs = f"thesis Figs. {sc.thesis_figures}" if sc.thesis_figures != "-" else "not a thesis figure"
     return f"""# {sid}
 
-{sc.description} ({figs}.) Reference controller default: `avoid="{sc.avoid}"`.
+{sc.description} ({figs}.) Reference controller: `{sc.reference_policy}` (the scenario's
+`reference_policy`, a name of the policy registry).
 
 | | |
 |---|---|
@@ -64,8 +65,8 @@ def page(sid: str) -> str:
 ## Scenario
 
 {N} vehicles in a `{f.name}` formation ({len(f.edges)} edges, all weights 1), the leader tracking
-{_reference(sc)}; game horizon T = {sc.horizon:g} s, leader weights
-g = h = {sc.leader_weight:g}, R = {sc.control_weight:g}·I. Vehicles are discs of radius {sc.vehicle_radius:g} m.
+{_reference(sc)}; leader weights g = h = {sc.leader_weight:g}, R = {sc.control_weight:g}·I
+(the reference controller's game horizon is its own setting: T = {fe.NASH_NSB_PRESETS["nash-nsb-all"].horizon:g} s in every preset). Vehicles are discs of radius {sc.vehicle_radius:g} m.
 Initial positions: the slots{f" plus uniform noise in ±{sc.init_noise:g} m" if sc.init_noise else ""}.
 
 Obstacles: {_obstacles(sc)}
@@ -79,7 +80,7 @@ env = formation_env.parallel_env("{sid}")                 # PettingZoo, one agen
 obs, infos = env.reset(seed=0)
 obs, rewards, terminations, truncations, infos = env.step(
     {{a: env.action_space(a).sample() for a in env.agents}})
-u_ref = formation_env.NashNSBBCPolicy(env.scenario)(env.state())   # the reference, from the state
+u_ref = formation_env.make_policy("{sc.reference_policy}", env.scenario)(env.state())   # the reference
 
 env = gym.make("{sid}", action_mode="residual")          # Gymnasium, joint control
 envs = gym.make_vec("{sid}", num_envs=64, vectorization_mode="vector_entry_point")
@@ -93,7 +94,7 @@ error, relative velocity and a mask ({lay.D * (2 * m + 1)}); the {opt.k_obstacle
 whose surface is within {opt.sensing_range:g} m, nearest first (relative position, relative velocity,
 radius, mask; {opt.k_obstacles * (2 * m + 2)}); the leader's tracking error ({2 * m}, zero for followers); an
 is-leader flag. Entry names: `env.observation_names`; definitions in
-`formation_env/observations.py`.
+`formation_env/envs/observations.py`.
 
 The global state (`env.state()`, and the Gymnasium observation), {state_dim} float64 entries:
 `z` ({2 * N * m}, `[p_0, v_0, p_1, v_1, ...]`), `z_d` ({2 * N * m}), `a_ref` ({m}), {K} obstacle slot(s) of
@@ -119,7 +120,7 @@ reward is the sum over vehicles (the per-vehicle rewards are in `info["vehicle_r
 ## Infos
 
 Per vehicle: `reference_action` (the reference controller's action for the state returned),
-`nsb_active`, `cost_formation`, `cost_tracking`, `cost_control` (the step's terms, × dt),
+`reference_safety_active` (whether its safety layer changed that action), `cost_formation`, `cost_tracking`, `cost_control` (the step's terms, × dt),
 `obstacle_clearance`, `vehicle_clearance` (surface to surface, inf when nothing is there),
 `obstacle_contact`, `vehicle_contact`, `slot_error`, `applied_action`. The PettingZoo env gives
 plain Python values (floats, bools, lists for vectors); the Gymnasium and vector envs give arrays.
@@ -135,15 +136,18 @@ plain Python values (floats, bools, lists for vectors); the Gymnasium and vector
 | `k_obstacles` | `{opt.k_obstacles}` | obstacle slots per local observation |
 | `sensing_range` | `{opt.sensing_range:g}` | [m], surface distance |
 | `reference_info` | `{opt.reference_info}` | compute the reference action for the infos |
-| `reference_avoid` | `None` | its avoidance mode (`"all"`, `"leader"`, `"none"`; the scenario's by default) |
+| `reference` | `None` | the reference controller: a `formation_env.Policy` built for the scenario, a policy spec (`"nash-cbf"`), or `None` for `{sc.reference_policy}` |
+| `reference_avoid` | `None` | shorthand for `reference=NashNSBBCPolicy(scenario, avoid=...)` (`"all"`, `"leader"`, `"none"`) |
 | `max_episode_steps` | `{sc.n_steps}` | truncation length |
 
-Unknown arguments raise `TypeError`. To change the scenario itself, pass a Scenario:
+Unknown arguments raise `TypeError`; `reset(options=...)` takes no options (the Gymnasium and
+vector envs refuse any, the PettingZoo env warns). To change the scenario itself, pass a Scenario:
 `formation_env.parallel_env(formation_env.get_scenario("{sid}", u_max=5.0))`.
 
 ## Version history
 
-* v0: first release.
+* v0: first release. Release 0.2 renamed the info `nsb_active` to `reference_safety_active`
+  and added the `reference` argument; the dynamics, rewards and observations are unchanged.
 """
 
 
@@ -153,7 +157,7 @@ def main() -> int:
     args = ap.parse_args()
     HERE.mkdir(exist_ok=True)
     stale = []
-    for sid in fe.list_scenarios():
+    for sid in fe.scenarios.BUILTIN_SCENARIOS:
         path, text = HERE / f"{sid}.md", page(sid)
         if args.check:
             if not path.exists() or path.read_text() != text:
@@ -161,7 +165,7 @@ def main() -> int:
         else:
             path.write_text(text)
     index = "# Environments\n\n" + "\n".join(f"* [{sid}]({sid}.md): {fe.get_scenario(sid).description}"
-                                              for sid in fe.list_scenarios()) + "\n"
+                                              for sid in fe.scenarios.BUILTIN_SCENARIOS) + "\n"
     if args.check:
         if not (HERE / "README.md").exists() or (HERE / "README.md").read_text() != index:
             stale.append("README.md")

@@ -7,42 +7,62 @@
 >>> env = formation_env.parallel_env("Formation-MovingObstacle-v0")        # PettingZoo
 >>> import gymnasium as gym
 >>> env = gym.make("Formation-MovingObstacle-v0")                          # Gymnasium
+
+Layers (each imports only those above it in this list): :mod:`.sim` (physics, the task,
+the batched core), :mod:`.scenarios` (the scenario registry), :mod:`.control` (the policy
+interface and registry, the game, NSB, the reference controller), :mod:`.envs` (the step
+pipeline and the front ends), :mod:`.suite` (evaluation and figures), :mod:`.cli`.
 """
 
-from .episode import EnvOptions
-from .errors import (
-                     DisconnectedGraphError,
-                     FormationEnvError,
-                     InvalidArgumentError,
-                     NoEquilibriumError,
-                     ShapeError,
-                     UnknownScenarioError,
+from .control import PRESETS as NASH_NSB_PRESETS
+from .control import (
+    FormationGame,
+    FunctionPolicy,
+    GameSolution,
+    NashNSBBCPolicy,
+    NashNSBParams,
+    NSBParams,
+    Policy,
+    PolicyStep,
+    describe_policy,
+    list_policies,
+    make_policy,
+    register_policy,
 )
-from .formation import Formation, grid, line, triangle, wedge
-from .game import FormationGame, GameSolution
-from .gym_env import FormationEnv
-from .gym_registration import register_all as _register_all
-from .metrics import compute_metrics
-from .nsb import NSBParams
-from .observations import ObservationLayout
-from .obstacles import Obstacle
-from .pettingzoo_env import FormationParallelEnv, parallel_env
-from .policy import NashNSBBCPolicy, PolicyStep
-from .reference import Circle, StraightLine, Waypoints
-from .scenarios import RandomObstacles, Scenario, get_scenario, list_scenarios, register
-from .simulate import SimulationResult, simulate
-from .state import StateLayout
-from .vector_env import FormationVectorEnv
+from .envs.episode import Episodes
+from .envs.gym_env import FormationEnv
+from .envs.observations import ObservationLayout
+from .envs.options import EnvOptions
+from .envs.pettingzoo_env import FormationParallelEnv, parallel_env
+from .envs.simulate import SimulationResult, simulate
+from .envs.vector_env import FormationVectorEnv
+from .errors import (
+    DisconnectedGraphError,
+    FormationEnvError,
+    InvalidArgumentError,
+    NoEquilibriumError,
+    PolicyMismatchError,
+    ShapeError,
+    UnknownPolicyError,
+    UnknownScenarioError,
+)
+from .scenarios import get_scenario, list_scenarios, register
+from .sim.formation import Formation, grid, line, triangle, wedge
+from .sim.metrics import compute_metrics
+from .sim.obstacles import Obstacle
+from .sim.reference import Circle, StraightLine, Waypoints
+from .sim.scenario import RandomObstacles, Scenario
+from .sim.state import StateLayout
 
-_register_all()
-
-__version__ = "0.1.0"
+__version__ = "0.2.0.dev0"
 
 __all__ = [
-    "EnvOptions", "FormationEnv", "FormationParallelEnv", "FormationVectorEnv", "ObservationLayout",
-    "parallel_env", "Circle", "DisconnectedGraphError", "Formation", "FormationEnvError", "FormationGame",
-    "GameSolution", "InvalidArgumentError", "NSBParams", "NashNSBBCPolicy", "NoEquilibriumError",
-    "Obstacle", "PolicyStep", "RandomObstacles", "Scenario", "ShapeError", "SimulationResult",
-    "StateLayout", "StraightLine", "UnknownScenarioError", "Waypoints", "compute_metrics",
-    "get_scenario", "grid", "line", "list_scenarios", "register", "simulate", "triangle", "wedge",
+    "NASH_NSB_PRESETS", "Circle", "DisconnectedGraphError", "EnvOptions", "Episodes", "Formation",
+    "FormationEnv", "FormationEnvError", "FormationGame", "FormationParallelEnv", "FormationVectorEnv",
+    "FunctionPolicy", "GameSolution", "InvalidArgumentError", "NSBParams", "NashNSBBCPolicy", "NashNSBParams",
+    "NoEquilibriumError", "ObservationLayout", "Obstacle", "Policy", "PolicyMismatchError", "PolicyStep",
+    "RandomObstacles", "Scenario", "ShapeError", "SimulationResult", "StateLayout", "StraightLine",
+    "UnknownPolicyError", "UnknownScenarioError", "Waypoints", "compute_metrics", "describe_policy", "get_scenario",
+    "grid", "line", "list_policies", "list_scenarios", "make_policy", "parallel_env", "register",
+    "register_policy", "simulate", "triangle", "wedge",
 ]

@@ -1,10 +1,11 @@
 """The ``formation-env`` command: list the scenarios, run them, evaluate policies on them.
 
-``formation-env list [--ids] [--thesis]``
+``formation-env list [--ids] [--thesis]``, ``formation-env policies``
 ``formation-env run <ID> [<ID> ...] [--avoid all|leader|none] [--seed S] [--out DIR] [--gif]``
 prints the metrics as a table and writes the thesis's figures for each run as PNG.
 ``formation-env evaluate [--policies P ...] [--scenarios ID ...] [--seeds K] [--out DIR]``
-runs the evaluation suite (:mod:`formation_env.evaluation`); resumes in an existing DIR.
+runs the evaluation suite (:mod:`formation_env.suite.evaluate`); resumes in an existing DIR.
+Policies are specs of the policy registry (``formation-env policies`` lists them).
 """
 
 from __future__ import annotations
@@ -15,11 +16,12 @@ import math
 import sys
 from pathlib import Path
 
-from .errors import FormationEnvError, InvalidArgumentError, did_you_mean
-from .metrics import METRIC_UNITS
-from .policy import AVOID_MODES, NashNSBBCPolicy
+from .control.nash_nsb import AVOID_MODES, NashNSBBCPolicy
+from .control.registry import default_policies, list_policies, policy_entry
+from .envs.simulate import simulate
+from .errors import FormationEnvError, InvalidArgumentError
 from .scenarios import get_scenario, list_scenarios
-from .simulate import simulate
+from .sim.metrics import METRIC_UNITS
 
 
 def _fmt(x) -> str:
@@ -53,12 +55,20 @@ def _cmd_list(args) -> int:
     for sid in ids:
         sc = get_scenario(sid)
         figs = f"thesis Figs. {sc.thesis_figures}" if sc.thesis_figures != "-" else "not in the thesis"
-        print(f"{sid:<{width}}  avoid={sc.avoid:<6}  {figs:<24}  {sc.description}")
+        print(f"{sid:<{width}}  reference={sc.reference_policy:<18}  {figs:<24}  {sc.description}")
+    return 0
+
+
+def _cmd_policies(args) -> int:
+    for name in list_policies():
+        entry = policy_entry(name)
+        shown = f"{name}:<argument>" if entry.takes_argument else name
+        print(f"{shown:<22}  {entry.description}")
     return 0
 
 
 def _cmd_run(args) -> int:
-    from . import plotting  # lazy: matplotlib only when figures are drawn
+    from .suite import figures as plotting  # lazy: matplotlib only when figures are drawn
 
     scenarios = [get_scenario(i) for i in args.ids]  # fail on a bad ID before running any
     out = Path(args.out)
@@ -94,35 +104,10 @@ def _write_outputs(plotting, res, sid, avoid, args, out: Path) -> list[Path]:
     return written
 
 
-def resolve_policies(names: list[str]) -> tuple[dict, dict]:
-    """Factories and descriptions of policy names: baselines (``baselines.BASELINES``) or
-    trained models as ``sb3:<path to model.zip>`` (needs the ``train`` extra), optionally
-    labelled ``label=sb3:<path>``."""
-    from baselines import BASELINES  # lazy: the suite's baselines, not the core's
-
-    factories, descriptions = {}, {}
-    for spec in names:
-        name, _, target = spec.partition("=") if "=" in spec else (spec, "", spec)
-        if name in factories:
-            raise InvalidArgumentError(f"policy {name!r} is named twice")
-        if target.startswith("sb3:"):
-            from train.policies import trained_policy_factory  # lazy: torch only for trained models
-
-            factories[name], descriptions[name] = trained_policy_factory(target[4:])
-        elif target in BASELINES:
-            factories[name], descriptions[name] = BASELINES[target]
-        else:
-            raise InvalidArgumentError(f"unknown policy {target!r}.{did_you_mean(target, BASELINES)} Known: "
-                                       f"{', '.join(BASELINES)}, or sb3:<model.zip>")
-    return factories, descriptions
-
-
 def _cmd_evaluate(args) -> int:
-    from baselines import BASELINES
+    from .suite.evaluate import Perturbation, evaluate, resolve_policies
 
-    from .evaluation import Perturbation, evaluate
-
-    names = args.policies or list(BASELINES)
+    names = args.policies or default_policies()
     factories, descriptions = resolve_policies(names)
     scenarios = args.scenarios or list_scenarios()
     if args.seeds < 1:
@@ -142,6 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
     lst.add_argument("--ids", action="store_true", help="print the IDs only, one a line")
     lst.add_argument("--thesis", action="store_true", help="only the scenarios of thesis figures")
     lst.set_defaults(func=_cmd_list)
+    pol = sub.add_parser("policies", help="list the registered policies")
+    pol.set_defaults(func=_cmd_policies)
     run = sub.add_parser("run", help="run scenarios with the reference controller")
     run.add_argument("ids", nargs="+", metavar="ID", help="scenario ID(s), e.g. Formation-MovingObstacle-v0")
     run.add_argument("--avoid", choices=AVOID_MODES, default=None,
@@ -153,7 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=_cmd_run)
     ev = sub.add_parser("evaluate", help="evaluate policies on scenarios over seeds (resumable)")
     ev.add_argument("--policies", nargs="+", metavar="P",
-                    help="baseline names (default: every baseline) or [label=]sb3:<model.zip>")
+                    help="policy specs [label=]name[:argument] (default: every policy that takes no "
+                    "argument; see `formation-env policies`), e.g. zero or mine=sb3:<model.zip>")
     ev.add_argument("--scenarios", nargs="+", metavar="ID", help="scenario IDs (default: every one)")
     ev.add_argument("--seeds", type=int, default=20, help="number of seeds K (default 20)")
     ev.add_argument("--first-seed", type=int, default=0, help="seeds run from here (default 0)")

@@ -58,3 +58,14 @@ def reject_unknown(kind: str, given: Iterable[str], allowed: Iterable[str]) -> N
             f"unknown {kind} {', '.join(map(repr, unknown))}; "
             f"expected one of {', '.join(allowed)}.{hints}"
         )
+
+
+class UnknownPolicyError(FormationEnvError, KeyError):
+    """No policy is registered under the requested name."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+class PolicyMismatchError(InvalidArgumentError):
+    """A policy built for one scenario is used on a scenario with another dt, u_max or team."""

@@ -4,22 +4,24 @@ import numpy as np
 import pytest
 
 import formation_env as fe
-from baselines import BASELINES, CBFParams, CBFSafetyFilter, ConsensusAPFPolicy, NashCBFPolicy, reference_policy
-from formation_env.evaluation import Perturbation
+from baselines import CBFParams, CBFSafetyFilter, ConsensusAPFPolicy, NashCBFPolicy
+from formation_env.suite.evaluate import Perturbation
 
 
-@pytest.mark.parametrize("name", list(BASELINES))
+@pytest.mark.parametrize("name", fe.control.default_policies())
 def test_every_baseline_has_the_reference_interface(name):
     sc = fe.get_scenario("Formation-TwoObstaclesInLine-v0")
     env = fe.FormationVectorEnv(3, scenario=sc, reference_info=False)
     states, _ = env.reset(seed=0)
-    policy = BASELINES[name][0](sc, 0)
+    policy = fe.make_policy(name, sc, 0)
+    assert isinstance(policy, fe.Policy) and policy.name == name and policy.description
     policy.reset()
     u = policy(states)
     assert u.shape == (3, 10, 2) and np.all(np.isfinite(u)) and np.abs(u).max() <= sc.u_max
     assert policy(states[0]).shape == (10, 2)
     step = policy.act(states)
-    assert isinstance(step, fe.PolicyStep) and step.nsb_active.shape == (3, 10)
+    assert isinstance(step, fe.PolicyStep) and step.safety_active.shape == (3, 10)
+    assert step.u_nominal.shape == (3, 10, 2) and step.saturated.shape == (3, 10)
     with pytest.raises(fe.ShapeError):
         policy(states[:, :-1])
     with pytest.raises(ValueError, match="finite"):
@@ -28,16 +30,19 @@ def test_every_baseline_has_the_reference_interface(name):
 
 def test_reference_configurations_set_the_thesis_safety_radius():
     sc = fe.get_scenario("Formation-StaticObstacle-v0")
-    assert reference_policy(sc, "leader-3r").scenario.leader_safety_factor == 3.0
-    assert reference_policy(sc, "leader-r").scenario.leader_safety_factor == 1.0
-    assert reference_policy(sc, "all").avoid == "all" and reference_policy(sc, "none").avoid == "none"
-    with pytest.raises(ValueError, match="leader-3r"):
-        reference_policy(sc, "leader")
+    r = np.array([1.5, 0.4])
+    np.testing.assert_array_equal(fe.make_policy("nash-nsb-leader-3r", sc).safety_radius(r), 3 * r)
+    np.testing.assert_array_equal(fe.make_policy("nash-nsb-leader-r", sc).safety_radius(r), r)
+    np.testing.assert_array_equal(fe.make_policy("nash-nsb-all", sc).safety_radius(r), r + 0.6)
+    assert fe.make_policy("nash-nsb-all", sc).avoid == "all" and fe.make_policy("nash", sc).avoid == "none"
+    assert fe.make_policy("nash", sc).safety_radius(r) is None
+    with pytest.raises(fe.UnknownPolicyError, match="nash-nsb-leader-3r"):
+        fe.make_policy("nash-nsb-leader-3", sc)
 
 
 def test_random_policy_repeats_after_reset_and_stays_in_bounds():
     sc = fe.get_scenario("Formation-Free-v0")
-    pol = BASELINES["random"][0](sc, 7)
+    pol = fe.make_policy("random", sc, 7)
     s = np.zeros((2, fe.StateLayout(10, 2, 0).dim))
     a = pol(s)
     pol.reset()

@@ -20,7 +20,7 @@ from formation_env import (
     triangle,
     wedge,
 )
-from formation_env.dynamics import step, zoh_matrices
+from formation_env.sim.dynamics import step, zoh_matrices
 
 
 # ------------------------------------------------------------------------- dynamics

@@ -11,7 +11,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 import formation_env as fe
 
-IDS = fe.list_scenarios()
+IDS = fe.scenarios.BUILTIN_SCENARIOS
 
 
 @pytest.fixture(autouse=True)
@@ -137,7 +137,7 @@ def test_reward_is_the_negated_running_cost_plus_penalty():
     env = fe.parallel_env(sc.id, collision_penalty=2.5)
     env.reset(seed=0)
     lay, N = fe.StateLayout(10, 2, 1), 10
-    game = fe.FormationGame(sc.formation, sc.horizon)
+    game = fe.FormationGame(sc.formation, 10.0)               # G_i does not depend on the horizon
     _, _, _, G, _ = game.full_matrices()
     saw_contact = False
     for _ in range(200):

@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 
 import formation_env as fe
-from baselines import BASELINES
 from formation_env.cli import main
-from formation_env.evaluation import Perturbation, ci95, evaluate, read_rows, summarize
+from formation_env.suite.evaluate import Perturbation, ci95, evaluate, read_rows, summarize
 
 TINY = ["Formation-MovingObstacle-v0", "Formation-Free-v0"]
 
@@ -48,7 +47,7 @@ class _Interrupt(Exception):
 
 
 def test_a_resumed_run_gives_the_same_table_as_an_uninterrupted_one(tmp_path):
-    policies = {n: BASELINES[n][0] for n in ("nash", "random")}
+    policies = ["nash", "random"]
     full = evaluate(policies, TINY, [3, 4], tmp_path / "a", figures=False, progress=False)
 
     calls = {"n": 0}
@@ -57,11 +56,11 @@ def test_a_resumed_run_gives_the_same_table_as_an_uninterrupted_one(tmp_path):
         calls["n"] += 1
         if calls["n"] == 4:
             raise _Interrupt
-        return BASELINES["random"][0](sc, seed)
+        return fe.make_policy("random", sc, seed)
 
     with pytest.raises(_Interrupt):
-        evaluate({"nash": policies["nash"], "random": flaky}, TINY, [3, 4], tmp_path / "b", figures=False,
-                 progress=False)
+        evaluate({"nash": lambda sc, seed: fe.make_policy("nash", sc, seed), "random": flaky}, TINY, [3, 4],
+                 tmp_path / "b", figures=False, progress=False)
     path = tmp_path / "b" / "episodes.jsonl"
     assert len(read_rows(path)) == len(full) - 1        # everything before the killed episode was kept
     with path.open("a") as fh:                   # and was killed halfway through writing a row
@@ -78,7 +77,7 @@ def test_a_resumed_run_gives_the_same_table_as_an_uninterrupted_one(tmp_path):
 
 
 def test_a_suite_folder_refuses_another_perturbation(tmp_path):
-    pol = {"zero": BASELINES["zero"][0]}
+    pol = ["zero"]
     evaluate(pol, TINY[1:], [0], tmp_path, figures=False, progress=False)
     with pytest.raises(ValueError, match="another suite"):
         evaluate(pol, TINY[1:], [0], tmp_path, perturbation=Perturbation(position=0.3), figures=False,
@@ -108,7 +107,7 @@ def test_player_costs_against_a_hand_computation():
         want[1] += dt * (edge + r * accel[1] @ accel[1])
     np.testing.assert_allclose(res.player_costs, want, rtol=1e-12)
     # and through the game's own matrices G_i (a second route): e^T G_i e per step
-    _, _, _, G, _ = fe.FormationGame(f, sc.horizon, leader_weight=g, control_weight=r).full_matrices()
+    _, _, _, G, _ = fe.FormationGame(f, 10.0, leader_weight=g, control_weight=r).full_matrices()
     z = np.stack([res.p - res.p_d, res.v - res.v_d], axis=2).reshape(len(res.t), -1)[:-1]
     via_G = [dt * (np.einsum("ki,ij,kj->", z, G[i], z) + len(z) * r * accel[i] @ accel[i]) for i in range(2)]
     np.testing.assert_allclose(res.player_costs, via_G, rtol=1e-10)
@@ -154,7 +153,7 @@ def test_perturbation_stays_in_its_documented_ranges():
 
 
 def test_rows_are_plain_json(tmp_path):
-    evaluate({"zero": BASELINES["zero"][0]}, ["Formation-Free-v0"], [0], tmp_path, figures=False, progress=False)
+    evaluate(["zero"], ["Formation-Free-v0"], [0], tmp_path, figures=False, progress=False)
     line = (tmp_path / "episodes.jsonl").read_text().splitlines()[0]
     row = json.loads(line)
     assert row["min_obstacle_clearance"] == math.inf     # written as Infinity: nothing there

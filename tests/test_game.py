@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg
 
 from formation_env import Formation, FormationGame, NoEquilibriumError, line, triangle
-from formation_env.game import (
+from formation_env.control.game import (
     closed_form_solution,
     integrate_riccati,
     open_loop_equilibrium,

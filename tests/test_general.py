@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import formation_env as fe
-from formation_env.dynamics import step
+from formation_env.sim.dynamics import step
 
 
 @settings(max_examples=50, deadline=None)

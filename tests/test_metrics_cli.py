@@ -25,7 +25,7 @@ def test_metrics_on_a_constructed_trajectory():
     active = np.zeros((3, 2), bool)
     active[1, 1] = True
     m = fe.compute_metrics(t=t, p=p, u=u, p_ref_leader=ref, formation=f, vehicle_radius=0.1, obs_p=obs_p,
-                           obs_r=np.array([0.5]), obs_present=present, nsb_active=active,
+                           obs_r=np.array([0.5]), obs_present=present, safety_active=active,
                            saturated=np.zeros((3, 2), bool), dt=1.0)
     assert m["min_obstacle_clearance"] == pytest.approx(0.5 - 0.5 - 0.1)
     assert m["obstacle_collisions"] == 1 and m["vehicles_in_contact"] == 1
@@ -45,7 +45,7 @@ def test_contact_events_count_entries_not_steps():
     p = np.array([[[x, 0]] for x in xs], float)
     m = fe.compute_metrics(t=np.arange(6.0), p=p, u=np.zeros((5, 1, 2)), p_ref_leader=p[:, 0], formation=f,
                            vehicle_radius=0.1, obs_p=np.zeros((6, 1, 2)), obs_r=np.array([0.5]),
-                           obs_present=np.ones((6, 1), bool), nsb_active=np.zeros((5, 1), bool),
+                           obs_present=np.ones((6, 1), bool), safety_active=np.zeros((5, 1), bool),
                            saturated=np.zeros((5, 1), bool), dt=1.0)
     assert m["obstacle_collisions"] == 2
 
@@ -53,7 +53,7 @@ def test_contact_events_count_entries_not_steps():
 def test_cli_list(capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out
-    for sid in fe.list_scenarios():
+    for sid in fe.scenarios.BUILTIN_SCENARIOS:
         assert sid in out
 
 

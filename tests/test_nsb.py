@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from formation_env import NSBParams
-from formation_env.dynamics import step
-from formation_env.nsb import nsb_command
+from formation_env.control.nsb import nsb_command
+from formation_env.sim.dynamics import step
 
 P = NSBParams()
 

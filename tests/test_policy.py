@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import formation_env as fe
-from formation_env.obstacles import at_time, stack
+from formation_env.sim.obstacles import at_time, stack
 
 
 def random_states(sc, B, seed=0, t=None):

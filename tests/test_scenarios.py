@@ -6,25 +6,26 @@ import numpy as np
 import pytest
 
 import formation_env as fe
-from formation_env.scenarios import THESIS_SCENARIOS
+from formation_env.scenarios import BUILTIN_SCENARIOS, THESIS_SCENARIOS
 
 REQUIRED = ["Formation-StaticObstacle-v0", "Formation-MovingObstacle-v0", "Formation-Free-v0",
             "Formation-RandomObstacles-v0"]
 
 
-def run(sid, avoid=None, seed=0, **overrides):
-    sc = fe.get_scenario(sid, **overrides)
-    return fe.simulate(sc, fe.NashNSBBCPolicy(sc, avoid=avoid), seed=seed)
+def run(sid, avoid=None, seed=0, nsb=None):
+    sc = fe.get_scenario(sid)
+    return fe.simulate(sc, fe.NashNSBBCPolicy(sc, avoid=avoid, nsb=nsb), seed=seed)
 
 
 def test_registry():
-    ids = fe.list_scenarios()
-    assert set(REQUIRED) <= set(ids)
-    assert len(THESIS_SCENARIOS) == 12
+    ids = BUILTIN_SCENARIOS
+    assert set(REQUIRED) <= set(ids) and set(ids) <= set(fe.list_scenarios())
+    assert len(THESIS_SCENARIOS) == 12 and len(ids) == 14
     for sid in ids:
         sc = fe.get_scenario(sid)
         assert sc.id == sid and sid.startswith("Formation-") and sid.endswith("-v0")
-        assert sc.dt == 0.1 and sc.horizon == 10.0 and sc.formation.n_vehicles == 10
+        assert sc.dt == 0.1 and sc.formation.n_vehicles == 10
+        assert fe.NashNSBBCPolicy(sc).params.horizon == 10.0
 
 
 def test_unknown_ids_and_fields():
@@ -32,8 +33,8 @@ def test_unknown_ids_and_fields():
         fe.get_scenario("Formation-MovingObstacles-v0")
     with pytest.raises(KeyError):
         fe.get_scenario("nonsense")
-    with pytest.raises(TypeError, match="unknown scenario field 'horizn'.*Did you mean 'horizon'"):
-        fe.get_scenario("Formation-Free-v0", horizn=5.0)
+    with pytest.raises(TypeError, match="unknown scenario field 'duraton'.*Did you mean 'duration'"):
+        fe.get_scenario("Formation-Free-v0", duraton=5.0)
 
 
 def test_scenarios_are_frozen_and_validated():
@@ -41,7 +42,7 @@ def test_scenarios_are_frozen_and_validated():
     with pytest.raises(dataclasses.FrozenInstanceError):
         sc.dt = 0.2
     for bad, match in [(dict(dt=-0.1), "dt"), (dict(duration=10.05), "whole number"),
-                       (dict(avoid="some"), "avoid"), (dict(u_max=0.0), "u_max"),
+                       (dict(reference_policy=3), "reference_policy"), (dict(u_max=0.0), "u_max"),
                        (dict(reference=fe.StraightLine((0, 0, 0), (1, 0, 0))), "dimension"),
                        (dict(obstacles=(fe.Obstacle((0, 0), 1.0), "rock")), "Obstacle"),
                        (dict(vehicle_radius=float("nan")), "vehicle_radius")]:
@@ -49,7 +50,7 @@ def test_scenarios_are_frozen_and_validated():
             fe.get_scenario("Formation-StaticObstacle-v0", **bad)
     with pytest.raises(ValueError, match="already registered"):
         fe.register(sc)
-    with pytest.raises(ValueError, match="look like"):
+    with pytest.raises(ValueError, match="needs a version"):
         fe.register(dataclasses.replace(sc, id="MyScenario"))
 
 
@@ -120,8 +121,12 @@ def test_free_run_converges():
 
 def test_simulate_bad_input():
     sc = fe.get_scenario("Formation-Free-v0")
+    with pytest.raises(fe.UnknownScenarioError, match="Formation-Free-v0"):
+        fe.simulate("Formation-Fre-v0", fe.NashNSBBCPolicy(sc))
     with pytest.raises(TypeError, match="Scenario"):
-        fe.simulate("Formation-Free-v0", fe.NashNSBBCPolicy(sc))
+        fe.simulate(3, fe.NashNSBBCPolicy(sc))
+    with pytest.raises(fe.PolicyMismatchError, match="dt 0.1 vs 0.05"):
+        fe.simulate(fe.get_scenario("Formation-Free-v0", dt=0.05), fe.NashNSBBCPolicy(sc))
     with pytest.raises(TypeError, match="seed"):
         fe.simulate(sc, fe.NashNSBBCPolicy(sc), seed=1.5)
     with pytest.raises(ValueError, match="accelerations"):
@@ -151,7 +156,7 @@ def test_random_obstacles_keep_their_gap_and_are_avoided():
 def test_hysteresis_keeps_the_task_switch_from_chattering(sid):
     def toggles(h):
         res = run(sid, avoid="all", nsb=fe.NSBParams(hysteresis=h))
-        return np.abs(np.diff(res.nsb_active.astype(int), axis=0)).sum(axis=0)
+        return np.abs(np.diff(res.safety_active.astype(int), axis=0)).sum(axis=0)
 
     with_band, without = toggles(0.2), toggles(0.0)
     assert with_band.max() <= 10                   # at most 5 hand-overs per vehicle in 40 s
@@ -160,7 +165,7 @@ def test_hysteresis_keeps_the_task_switch_from_chattering(sid):
 
 def test_no_episode_starts_in_a_collision():
     sc = fe.get_scenario("Formation-Free-v0")           # init_noise 0.5 m on a 1 m spacing
-    from formation_env.scenarios import INITIAL_GAP
+    from formation_env.sim.scenario import INITIAL_GAP
     for seed in range(200):
         p, _ = sc.initial_state(np.random.default_rng(seed))
         d = np.linalg.norm(p[:, None] - p[None], axis=-1)[~np.eye(10, dtype=bool)]

@@ -9,7 +9,7 @@ pytest.importorskip("stable_baselines3")
 import torch as th  # noqa: E402
 
 import formation_env as fe  # noqa: E402
-from formation_env.evaluation import evaluate  # noqa: E402
+from formation_env.suite.evaluate import evaluate  # noqa: E402
 from train.adapters import FormationSB3VecEnv  # noqa: E402
 from train.bc import clone, collect  # noqa: E402
 from train.policies import trained_policy_factory  # noqa: E402
@@ -118,7 +118,7 @@ def test_adapter_follows_the_vector_env_and_the_sb3_reset_convention():
 def test_joint_local_observations_are_the_vehicles_side_by_side():
     env = FormationSB3VecEnv("Formation-MovingObstacle-v0", 2, mode="joint")
     obs = env.reset()
-    np.testing.assert_array_equal(obs.reshape(2, 10, -1), env._ep.local_observations())
+    np.testing.assert_array_equal(obs.reshape(2, 10, -1), env.local_observations())
     with pytest.raises(ValueError, match="observation"):
         FormationSB3VecEnv("Formation-MovingObstacle-v0", 2, mode="shared", observation="state")
 
@@ -133,7 +133,7 @@ def test_reference_avoid_names_the_reference_the_env_runs():
 def test_shared_mode_gives_one_sample_per_vehicle():
     env = FormationSB3VecEnv("Formation-MovingObstacle-v0", 2, mode="shared", reference_info=True)
     obs = env.reset()
-    assert obs.shape == (20, env._ep.obs_layout.dim)
+    assert obs.shape == (20, fe.ObservationLayout(fe.get_scenario("Formation-MovingObstacle-v0").formation).dim)
     _, rew, done, _ = env.step(np.zeros((20, 2), np.float32))
     inf = env.step_infos                                     # each vehicle is rewarded with its own reward
     contact = inf["obstacle_contact"] | inf["vehicle_contact"]
@@ -190,16 +190,17 @@ def test_log_cost_reward_keeps_the_order_of_the_step_costs():
 def test_a_residual_corrects_the_reference_it_was_trained_on(tmp_path):
     run = tmp_path / "run"
     train(_cfg(mode="residual", total_steps=256, eval_every=10_000), run, progress=False)
-    assert json.loads((run / "meta.json").read_text())["reference_avoid"] == "all"
+    meta = json.loads((run / "meta.json").read_text())
+    assert meta["reference_avoid"] == "all" and meta["reference"] == "nash-nsb-all"
     tight = fe.get_scenario("Formation-StaticObstacleLeaderTight-v0")
-    assert tight.avoid == "leader"                                  # the scenario's own default differs
+    assert tight.reference_policy == "nash-nsb-leader-r"            # the scenario's own default differs
     from train.policies import TrainedPolicy
     policy = TrainedPolicy(tight, run / "model.zip")
     assert policy._reference.avoid == "all"
     env = fe.parallel_env(tight, reference_info=False)
     env.reset(seed=0)
     state = env.state()[None]
-    nominal = policy.act(state).u_nash                                  # the command the residual corrects
+    nominal = policy.act(state).u_nominal                                  # the command the residual corrects
     np.testing.assert_array_equal(nominal, fe.NashNSBBCPolicy(tight, avoid="all")(state))
 
 

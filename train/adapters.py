@@ -37,7 +37,8 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from formation_env.episode import Episodes, make_options
+from formation_env import Episodes, InvalidArgumentError
+from formation_env.envs.options import make_options
 
 MODES = ("joint", "residual", "shared")
 OBSERVATIONS = ("local", "state")
@@ -86,7 +87,8 @@ class FormationSB3VecEnv(VecEnv):
             raise ValueError(f"residual_scale must be > 0, got {residual_scale!r}")
         options.setdefault("reference_info", mode == "residual")
         self.mode = mode
-        self._ep = Episodes(scenario, num_envs, make_options(options), need_reference=mode == "residual")
+        self._ep = Episodes(scenario, num_envs, make_options(options),
+                            need_reference=mode == "residual")
         self.scenario = self._ep.scenario
         self.B, self.N, self.m = num_envs, self._ep.core.N, self._ep.core.m
         self.scale = residual_scale if mode == "residual" else self.scenario.u_max
@@ -150,6 +152,11 @@ class FormationSB3VecEnv(VecEnv):
         return [getattr(self, attr_name)] * len(list(self._get_indices(indices)))
 
     def set_attr(self, attr_name, value, indices=None) -> None:
+        # one object holds every sub-env: an attribute can only be set for all of them at once
+        chosen = sorted(set(self._get_indices(indices)))
+        if chosen != list(range(self.num_envs)):
+            raise InvalidArgumentError(f"set_attr({attr_name!r}) sets the attribute of every sub-env at once (they "
+                                       f"are one batched object); indices {indices!r} name only some of them")
         setattr(self, attr_name, value)
 
     def env_method(self, method_name, *method_args, indices=None, **method_kwargs):
@@ -164,10 +171,22 @@ class FormationSB3VecEnv(VecEnv):
 
     # ------------------------------------------------------------------ helpers
     @property
+    def reference(self):
+        """The reference controller (a :class:`formation_env.Policy`) the env runs, or None."""
+        return self._ep.reference
+
+    @property
     def reference_avoid(self) -> str | None:
-        """Avoidance mode of the reference controller the env runs (None if it runs none)."""
-        ref = self._ep.reference
-        return None if ref is None else ref.avoid
+        """Avoidance mode of the reference controller the env runs (None if it runs none or it has no mode)."""
+        return getattr(self._ep.reference, "avoid", None)
+
+    def states(self) -> np.ndarray:
+        """The global state of every copy, (B, state_dim) float64 (:mod:`formation_env.sim.state`)."""
+        return self._ep.state()
+
+    def local_observations(self) -> np.ndarray:
+        """Every vehicle's local observation, (B, N, obs_dim) float32 (:mod:`formation_env.envs.observations`)."""
+        return self._ep.local_observations()
 
     def reference_actions(self) -> np.ndarray:
         """The reference controller's action for the current observations, in action units
@@ -194,3 +213,4 @@ class FormationSB3VecEnv(VecEnv):
         if self.observation == "state":
             return self._ep.state().astype(np.float32)
         return self._ep.local_observations().reshape(self.num_envs, -1)
+

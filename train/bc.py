@@ -15,16 +15,9 @@ import torch as th
 from formation_env.progress import Progress
 
 
-def _adapter(env):
-    """The FormationSB3VecEnv under any SB3 wrappers."""
-    while hasattr(env, "venv"):
-        env = env.venv
-    return env
-
-
 def collect(env, samples: int, *, progress: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """``samples`` (observation, reference action) pairs from the reference driving ``env``."""
-    base = _adapter(env)
+    base = env.unwrapped              # the FormationSB3VecEnv under any SB3 wrappers
     obs = env.reset()
     xs, ys = [], []
     with Progress(samples, "BC: rolling out the reference", enabled=progress) as bar:

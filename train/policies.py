@@ -15,9 +15,17 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.base import Policy
-from formation_env import NashNSBBCPolicy, ObservationLayout, PolicyStep, get_scenario
-from formation_env.episode import EnvOptions
+from formation_env import (
+    EnvOptions,
+    NashNSBBCPolicy,
+    ObservationLayout,
+    Policy,
+    PolicyStep,
+    get_scenario,
+    list_policies,
+    make_policy,
+    register_policy,
+)
 
 
 class TrainedPolicy(Policy):
@@ -47,10 +55,9 @@ class TrainedPolicy(Policy):
             self._obs_rms, self._clip, self._eps = vn.obs_rms, vn.clip_obs, vn.epsilon
         opt = EnvOptions()
         self._obs_layout = ObservationLayout(scenario.formation, opt.k_obstacles, opt.sensing_range)
-        # a residual corrects the reference it was trained on: that run's avoidance mode, not
-        # the evaluated scenario's default (which is "leader" in two thesis scenarios)
-        avoid = self.meta.get("reference_avoid") or get_scenario(self.meta["scenario"]).avoid
-        self._reference = NashNSBBCPolicy(scenario, avoid=avoid) if self.mode == "residual" else None
+        # a residual corrects the reference it was trained on, not the evaluated scenario's
+        # default (which is a leader-only mode in two thesis scenarios)
+        self._reference = self._trained_reference(scenario) if self.mode == "residual" else None
         self.observation = self.meta.get("observation", "state")
         want = {"shared": self._obs_layout.dim, "local": self.layout.n * self._obs_layout.dim,
                 "state": self.layout.dim}["shared" if self.mode == "shared" else self.observation]
@@ -58,6 +65,16 @@ class TrainedPolicy(Policy):
             raise ValueError(f"{path} was trained on observations of shape {self.model.observation_space.shape}; "
                              f"{scenario.id} gives ({want},)")
         self.avoid = f"sb3-{self.meta['algo']}-{self.mode}"
+
+    def _trained_reference(self, scenario) -> Policy:
+        spec = self.meta.get("reference")
+        if spec in list_policies():
+            return make_policy(spec, scenario)
+        # runs of release 0.1 recorded the avoidance mode of the Nash + NSB reference only
+        avoid = self.meta.get("reference_avoid")
+        if avoid is None:
+            return make_policy(get_scenario(self.meta["scenario"]).reference_policy, scenario)
+        return NashNSBBCPolicy(scenario, avoid=avoid)
 
     def reset(self) -> None:
         if self._reference is not None:
@@ -86,15 +103,34 @@ class TrainedPolicy(Policy):
         else:
             nominal = u = lim * act
         none = np.zeros((B, N), bool)
-        return PolicyStep(u=u, u_nash=nominal, nsb_active=none, saturated=np.abs(u).max(axis=-1) >= lim)
+        return PolicyStep(u=u, u_nominal=nominal, safety_active=none, saturated=np.abs(u).max(axis=-1) >= lim)
+
+
+def _meta(model_path) -> dict:
+    meta_path = Path(model_path).with_name("meta.json")
+    if not meta_path.exists():
+        raise FileNotFoundError(f"no meta.json next to {model_path}: pass the model.zip of a train.run folder")
+    return json.loads(meta_path.read_text())
+
+
+def describe(model_path) -> str:
+    """One line about a trained model (for the evaluation reports)."""
+    meta = _meta(model_path)
+    return f"{meta['algo'].upper()} ({meta['mode']}) trained {meta['steps']} steps on {meta['scenario']}"
+
+
+def _trained(scenario, seed, model_path) -> TrainedPolicy:
+    return TrainedPolicy(scenario, model_path)
 
 
 def trained_policy_factory(model_path):
     """``(factory, description)`` for the suite: ``factory(scenario, seed) -> TrainedPolicy``."""
+    desc = describe(model_path)
     path = Path(model_path)
-    meta_path = path.with_name("meta.json")
-    if not meta_path.exists():
-        raise FileNotFoundError(f"no meta.json next to {path}: pass the model.zip of a train.run folder")
-    meta = json.loads(meta_path.read_text())
-    desc = f"{meta['algo'].upper()} ({meta['mode']}) trained {meta['steps']} steps on {meta['scenario']}"
     return (lambda sc, seed: TrainedPolicy(sc, path)), desc
+
+
+def register_policies() -> None:
+    """Register ``sb3:<model.zip>`` (entry point ``formation_env.policies``)."""
+    register_policy("sb3", _trained, "a stable-baselines3 model of train.run: sb3:<run>/model.zip",
+                    takes_argument=True, describe=describe)

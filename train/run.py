@@ -34,7 +34,7 @@ from formation_env.progress import Progress
 
 from . import bc
 from .adapters import MODES, FormationSB3VecEnv
-from .evaluation import HeldOutEval, reference_score
+from .held_out import HeldOutEval, reference_score
 
 ALGOS = {"ppo": PPO, "sac": SAC}
 
@@ -191,7 +191,8 @@ def train(cfg: TrainConfig, out, *, resume: bool = False, progress: bool = True)
         env.save(str(out / "vecnormalize.pkl"))
     meta = {"algo": cfg.algo, "mode": cfg.mode, "observation": cfg.observation, "scenario": cfg.scenario,
             "residual_scale": cfg.residual_scale, "normalize": cfg.normalize, "steps": int(model.num_timesteps),
-            "reference_avoid": venv.venv.reference_avoid,
+            "reference": getattr(venv.unwrapped.reference, "name", None),
+            "reference_avoid": venv.unwrapped.reference_avoid,
             "seed": cfg.seed}
     (out / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
     return model

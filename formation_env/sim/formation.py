@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validate import finite_array, frozen, positive
-from .errors import DisconnectedGraphError, InvalidArgumentError, ShapeError
+from .._validate import finite_array, frozen, positive
+from ..errors import DisconnectedGraphError, InvalidArgumentError, ShapeError
 
 
 @dataclass(frozen=True, eq=False)

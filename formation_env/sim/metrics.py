@@ -34,7 +34,7 @@ def _entries(flag: np.ndarray) -> int:
 
 
 def compute_metrics(*, t, p, u, p_ref_leader, formation, vehicle_radius, obs_p, obs_r,
-                    obs_present, nsb_active, saturated, dt) -> dict[str, float]:
+                    obs_present, safety_active, saturated, dt) -> dict[str, float]:
     """Metrics of one episode.
 
     Parameters
@@ -43,7 +43,7 @@ def compute_metrics(*, t, p, u, p_ref_leader, formation, vehicle_radius, obs_p, 
     p_ref_leader : (S+1, m) the leader's nominal reference position.
     formation : Formation; vehicle_radius : float
     obs_p : (S+1, K, m); obs_r : (K,); obs_present : (S+1, K)
-    nsb_active, saturated : (S, N) bool; dt : float
+    safety_active, saturated : (S, N) bool; dt : float
     """
     out: dict[str, float] = {}
     K = obs_r.shape[0]
@@ -93,7 +93,7 @@ def compute_metrics(*, t, p, u, p_ref_leader, formation, vehicle_radius, obs_p, 
     out["tracking_error_rms"] = float(np.sqrt(np.mean(track ** 2)))
     out["tracking_error_peak"] = float(track.max())
     out["control_effort"] = float(np.sum(u ** 2) * dt)
-    out["avoidance_share"] = float(nsb_active.any(axis=1).mean()) if nsb_active.size else 0.0
+    out["avoidance_share"] = float(safety_active.any(axis=1).mean()) if safety_active.size else 0.0
     out["saturation_share"] = float(saturated.mean()) if saturated.size else 0.0
     return out
 

@@ -3,7 +3,9 @@
 One :class:`Episodes` holds B rows of a scenario and computes, in one place and in this
 order, everything a step produces: the running costs of the state the action is taken in,
 the step itself, the contacts of the state reached, rewards, termination, truncation, the
-observations and the reference controller's action for the state reached.
+observations and the reference controller's action for the state reached. :func:`simulate`,
+the PettingZoo, Gymnasium and vector environments and the SB3 adapter all step through
+:meth:`Episodes.step`: a new front end should too.
 
 Reward of vehicle i for a step (thesis eq. 14/18, its own running cost, negated)::
 
@@ -18,96 +20,58 @@ J_i plus the penalties, so an RL policy and the Nash controller are scored alike
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
-
 import numpy as np
 
-from ._validate import positive
-from .core import BatchCore
-from .errors import InvalidArgumentError, reject_unknown
+from ..control.nash_nsb import PRESETS
+from ..errors import InvalidArgumentError
+from ..scenarios.registry import resolve_scenario
+from ..sim.core import BatchCore
+from ..sim.state import batch_mask
 from .observations import ObservationLayout
-from .policy import AVOID_MODES, NashNSBBCPolicy, batch_mask
-from .scenarios import Scenario, get_scenario
+from .options import EnvOptions, build_reference
 
-
-@dataclass(frozen=True)
-class EnvOptions:
-    """Options shared by the PettingZoo, Gymnasium and vector environments.
-
-    Parameters
-    ----------
-    terminate_on_collision : bool
-        End the episode (terminated) when a vehicle touches an obstacle or another vehicle.
-    collision_penalty : float
-        Subtracted from a vehicle's reward for every step it ends in contact.
-    k_obstacles : int
-        Obstacle slots in each local observation.
-    sensing_range : float
-        Largest surface distance [m] at which a vehicle sees an obstacle.
-    reference_info : bool
-        Put the reference controller's action in the infos (costs one controller call per
-        step; turn off for speed when nothing reads it).
-    reference_avoid : {"all", "leader", "none"} or None
-        Avoidance mode of that reference controller; the scenario's by default.
-    max_episode_steps : int or None
-        Truncation length; the scenario's by default.
-    """
-
-    terminate_on_collision: bool = False
-    collision_penalty: float = 1.0
-    k_obstacles: int = 3
-    sensing_range: float = 5.0
-    reference_info: bool = True
-    reference_avoid: str | None = None
-    max_episode_steps: int | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("terminate_on_collision", "reference_info"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
-        positive("collision_penalty", self.collision_penalty, allow_zero=True)
-        if self.reference_avoid is not None and self.reference_avoid not in AVOID_MODES:
-            raise InvalidArgumentError(f"reference_avoid must be one of {AVOID_MODES} or None, "
-                                       f"got {self.reference_avoid!r}")
-
-
-def make_options(options: dict) -> EnvOptions:
-    """:class:`EnvOptions` from keyword arguments; unknown ones are refused by name."""
-    reject_unknown("environment option", options, [f.name for f in dataclasses.fields(EnvOptions)])
-    return EnvOptions(**options)
-
-
-def resolve_scenario(scenario) -> Scenario:
-    """A Scenario from a registered ID or a Scenario."""
-    if isinstance(scenario, Scenario):
-        return scenario
-    if isinstance(scenario, str):
-        return get_scenario(scenario)
-    raise TypeError(f"scenario must be a registered ID or a Scenario, got {type(scenario).__name__}")
-
-
-#: the infos every step has, per vehicle (the reference's action and NSB flags come on top
-#: when the reference runs)
+#: the infos every step has, per vehicle (the reference's action and safety flags come on top
+#: when the reference runs: ``reference_action``, ``reference_safety_active``)
 INFO_KEYS = frozenset({"cost_formation", "cost_tracking", "cost_control", "obstacle_clearance",
                        "vehicle_clearance", "obstacle_contact", "vehicle_contact", "slot_error",
                        "applied_action"})
 
 
 class Episodes:
-    """B rows of episodes of one scenario under the options of :class:`EnvOptions`."""
+    """B rows of episodes of one scenario under the options of :class:`EnvOptions`.
 
-    def __init__(self, scenario, num_envs: int, options: EnvOptions, *, need_reference: bool = False) -> None:
+    Parameters
+    ----------
+    scenario : str or Scenario
+    num_envs : int
+        B, the number of rows.
+    options : EnvOptions, optional
+    need_reference : bool
+        Run the reference controller even without ``options.reference_info`` (residual mode).
+    """
+
+    def __init__(self, scenario, num_envs: int = 1, options: EnvOptions | None = None, *,
+                 need_reference: bool = False) -> None:
         self.scenario = resolve_scenario(scenario)
-        self.options = options
+        self.options = options = EnvOptions() if options is None else options
+        if not isinstance(options, EnvOptions):
+            raise TypeError(f"options must be an EnvOptions, got {type(options).__name__}")
         self.core = BatchCore(self.scenario, num_envs, max_episode_steps=options.max_episode_steps)
         self.obs_layout = ObservationLayout(self.scenario.formation, options.k_obstacles, options.sensing_range)
         self.with_reference = bool(options.reference_info or need_reference)
-        self.reference = NashNSBBCPolicy(self.scenario, avoid=options.reference_avoid) if self.with_reference \
-            else None
+        #: the reference controller (a Policy) the infos and residual actions use, or None
+        self.reference = build_reference(self.scenario, options) if self.with_reference else None
         self.infos: dict[str, np.ndarray] = {}
+        self.started = False
 
     # ------------------------------------------------------------------ views
+    def safety_radius(self, obs_r):
+        """Safety radii of the reference controller (of the scenario's preset when it does not run)."""
+        if self.reference is not None:
+            return self.reference.safety_radius(obs_r)
+        preset = PRESETS.get(self.scenario.reference_policy)
+        return None if preset is None else preset.safety_radius(obs_r)
+
     def state(self) -> np.ndarray:
         return self.core.state()
 
@@ -118,14 +82,25 @@ class Episodes:
 
     # ------------------------------------------------------------------ transitions
     def reset(self, rows=None, seeds=None, rngs=None) -> None:
+        """Start new episodes in ``rows`` (all by default); see :meth:`BatchCore.reset`."""
         self.core.reset(rows, seeds, rngs)
+        if rows is None and self.reference is not None:
+            self.reference.reset()
+        self.started = True
         zero = np.zeros((self.core.B, self.core.N))
         self._update_infos(rows, {"formation": zero, "tracking": zero, "control": zero})
 
-    def step(self, action, *, residual: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Advance every row; returns ``(rewards (B, N), terminated (B,), truncated (B,))``."""
+    def step(self, action, *, residual: bool = False, what: str | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance every row; returns ``(rewards (B, N), terminated (B,), truncated (B,))``.
+
+        ``action`` (B, N, m) are accelerations, or with ``residual`` corrections added to the
+        reference's command (the sum limited to ±u_max); ``what`` names it in errors.
+        """
+        if not self.started:
+            raise InvalidArgumentError("step() before reset(): call reset() first")
         c, opt, dt = self.core, self.options, self.scenario.dt
-        u = c.check_action(action, "residual action" if residual else "action")
+        u = c.check_action(action, what or ("residual action" if residual else "action"))
         if residual:
             u = np.clip(self.infos["reference_action"] + u, -self.scenario.u_max, self.scenario.u_max)
         costs = c.running_costs(u)
@@ -161,7 +136,7 @@ class Episodes:
         }
         if self.with_reference:
             out = self.reference.act(c.state())
-            new["reference_action"], new["nsb_active"] = out.u, out.nsb_active
+            new["reference_action"], new["reference_safety_active"] = out.u, out.safety_active
         if rows is None or not self.infos:  # fresh arrays every step: callers may keep them
             self.infos = new
         else:

@@ -9,7 +9,7 @@ Output in ``out/``:
 
 * ``episodes.jsonl``: one JSON object per episode, appended and flushed as soon as it is
   done (an interrupted run resumes where it stopped; a torn last line is dropped): the
-  metrics of :mod:`formation_env.metrics`, each player's game cost ``player_costs`` (J_i)
+  metrics of :mod:`formation_env.sim.metrics`, each player's game cost ``player_costs`` (J_i)
   and their sum ``cost_total``, and ``policy_ms_per_step`` (median wall time of one policy
   call). ``Infinity`` stands for "never" (recovery) and "nothing there" (clearances).
 * ``suite.json``: the perturbation ranges; a resumed run must use the same.
@@ -22,6 +22,7 @@ Output in ``out/``:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -31,12 +32,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ._validate import positive
-from .errors import InvalidArgumentError
-from .obstacles import Obstacle
-from .progress import Progress
-from .scenarios import Scenario, get_scenario
-from .simulate import SimulationResult, simulate
+from .._validate import positive
+from ..control.registry import describe_policy, make_policy, parse_policy_spec
+from ..envs.simulate import SimulationResult, simulate
+from ..errors import InvalidArgumentError
+from ..progress import Progress
+from ..scenarios import get_scenario
+from ..sim.obstacles import Obstacle
+from ..sim.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -139,14 +142,33 @@ def _check_manifest(out: Path, perturbation: Perturbation) -> None:
         path.write_text(json.dumps(want, indent=1) + "\n")
 
 
-def evaluate(policies: Mapping[str, Callable], scenarios: Sequence[str], seeds: Sequence[int], out, *,
+def resolve_policies(specs: Sequence[str]) -> tuple[dict, dict]:
+    """Factories ``(scenario, seed) -> policy`` and descriptions of policy specs, by label.
+
+    Specs are ``[label=]name[:argument]`` of the policy registry
+    (:func:`formation_env.list_policies`); unknown names and repeated labels are refused
+    before anything runs.
+    """
+    factories, descriptions = {}, {}
+    for spec in specs:
+        label, name, _ = parse_policy_spec(spec)
+        if label in factories:
+            raise InvalidArgumentError(f"policy {label!r} is named twice")
+        target = spec.partition("=")[2] if "=" in spec else spec
+        descriptions[label] = describe_policy(target)          # an unknown name fails here
+        factories[label] = functools.partial(make_policy, spec)
+    return factories, descriptions
+
+
+def evaluate(policies: Sequence[str] | Mapping[str, Callable], scenarios: Sequence[str], seeds: Sequence[int], out, *,
              perturbation: Perturbation | None = None, figures: bool = True, progress: bool = True,
              descriptions: Mapping[str, str] | None = None) -> list[dict]:
     """Run (or resume) a suite and write its outputs (see the module docstring).
 
     Parameters
     ----------
-    policies : mapping of name -> factory ``(scenario, seed) -> policy``
+    policies : sequence of policy specs, or mapping of name -> factory ``(scenario, seed) -> policy``
+        Specs of the policy registry (``["nash-nsb-all", "zero", "mine=sb3:run/model.zip"]``).
     scenarios : registered scenario IDs
     seeds : episode seeds
     out : directory
@@ -165,6 +187,9 @@ def evaluate(policies: Mapping[str, Callable], scenarios: Sequence[str], seeds: 
     """
     if not policies:
         raise InvalidArgumentError("no policies to evaluate")
+    if not isinstance(policies, Mapping):
+        policies, described = resolve_policies(list(policies))
+        descriptions = {**described, **(descriptions or {})}
     if not scenarios or not seeds:
         raise InvalidArgumentError("no scenarios or no seeds to evaluate")
     for sid in scenarios:
@@ -312,7 +337,7 @@ def summary_points(rows: Sequence[dict]) -> dict:
 
 
 def _figures(policies, scenarios, seed, perturbation, rows, folder: Path, progress: bool) -> None:
-    from . import plotting  # lazy: matplotlib only when figures are drawn
+    from . import figures as plotting  # lazy: matplotlib only when figures are drawn
 
     folder.mkdir(parents=True, exist_ok=True)
     with Progress(len(scenarios) * len(policies), "figures", enabled=progress) as bar:

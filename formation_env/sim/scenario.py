@@ -1,23 +1,22 @@
-"""Scenarios: one frozen dataclass per simulation, and the one registry of their IDs.
+"""A scenario: one frozen dataclass describing a task (team, formation, reference, obstacles).
 
-Every simulation of thesis Chapter 7 is registered here as ``Formation-<Name>-v0``. The
-thesis gives the controller's parameters but not the geometry of its figures (obstacle
-positions, sizes, speeds); the values below are ours, chosen to show what each figure shows,
-and are documented in the README's scenario table.
+A scenario says what is to be done and how it is scored, nothing about how a controller does
+it: the controller's settings (horizon, who avoids, safety radii, NSB gains) live on the
+controller (:class:`formation_env.control.NashNSBParams`). The registered scenarios are in
+:mod:`formation_env.scenarios`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import positive
-from .errors import InvalidArgumentError, UnknownScenarioError, did_you_mean, reject_unknown
-from .formation import Formation, triangle
-from .nsb import NSBParams
+from .._validate import positive
+from ..errors import InvalidArgumentError
+from .formation import Formation
 from .obstacles import Obstacle
 from .reference import Circle, StraightLine, Waypoints
 
@@ -93,12 +92,13 @@ class RandomObstacles:
 
 @dataclass(frozen=True)
 class Scenario:
-    """One simulation: formation, reference, obstacles, game and avoidance parameters.
+    """One task: the team and its formation, the reference, the obstacles and the scoring.
 
     Parameters
     ----------
     id : str
-        Registered ID, ``Formation-<Name>-v0``.
+        Registered ID, Gymnasium style: ``[namespace/]Name-v<version>``
+        (``Formation-<Name>-v0`` for the package's own).
     formation : Formation
     reference : StraightLine, Circle or Waypoints
         The leader's reference trajectory; every slot is ``reference + offset``.
@@ -107,22 +107,11 @@ class Scenario:
         Episode length [s].
     dt : float
         Sample time [s] (thesis: 0.1).
-    horizon : float
-        Game horizon T [s] (thesis: 10).
     leader_weight, leader_terminal_weight, control_weight : float
-        g_1, h_1f and R_ii = r I (thesis: 5, 5, 1).
-    avoid : {"all", "leader", "none"}
-        Default avoidance mode of the reference controller.
-    safety_factor, safety_margin : float
-        Safety radius ``d = safety_factor * r + safety_margin`` in ``avoid="all"`` mode.
-    leader_safety_factor, leader_safety_margin : float
-        The same for ``avoid="leader"`` (thesis: d = 3 r in Fig. 7.2, d = r in Fig. 7.5).
-    nsb : NSBParams
+        The players' cost weights g_1, h_1f and R_ii = r I (thesis: 5, 5, 1); with the
+        formation's edge weights they define the game and the environments' rewards.
     vehicle_radius : float
-        Vehicles are discs of this radius [m] for the collision metrics.
-    vehicle_safety_distance : float
-        In ``avoid="all"`` mode vehicles also keep this distance [m] from each other
-        (centre to centre).
+        Vehicles are discs of this radius [m] for the contact metrics.
     u_max : float
         Acceleration bound per component [m/s^2].
     init_noise : float
@@ -130,6 +119,10 @@ class Scenario:
         drawn from the episode's seed.
     random_obstacles : RandomObstacles or None
         If set, ``obstacles`` is drawn per seed (see :meth:`realize`).
+    reference_policy : str
+        Name, in the policy registry (:func:`formation_env.list_policies`), of the controller
+        the environments use as this task's reference (``reference_info``, residual mode):
+        the thesis's configuration for the figure the scenario reproduces.
     description, thesis_figures : str
     """
 
@@ -139,21 +132,14 @@ class Scenario:
     obstacles: tuple[Obstacle, ...] = ()
     duration: float = 40.0
     dt: float = 0.1
-    horizon: float = 10.0
     leader_weight: float = 5.0
     leader_terminal_weight: float = 5.0
     control_weight: float = 1.0
-    avoid: str = "all"
-    safety_factor: float = 1.0
-    safety_margin: float = 0.6
-    leader_safety_factor: float = 3.0
-    leader_safety_margin: float = 0.0
-    nsb: NSBParams = field(default_factory=NSBParams)
     vehicle_radius: float = 0.1
-    vehicle_safety_distance: float = 0.5
     u_max: float = 10.0
     init_noise: float = 0.0
     random_obstacles: RandomObstacles | None = None
+    reference_policy: str = "nash-nsb-all"
     description: str = ""
     thesis_figures: str = ""
 
@@ -174,17 +160,13 @@ class Scenario:
                 raise InvalidArgumentError(f"obstacles[{k}] has dimension {ob.center.shape[0]}, "
                                            f"expected m = {self.formation.dim}")
         object.__setattr__(self, "obstacles", obs)
-        for name in ("duration", "dt", "horizon", "safety_factor", "leader_safety_factor",
-                     "vehicle_radius", "vehicle_safety_distance", "u_max"):
+        for name in ("duration", "dt", "vehicle_radius", "u_max", "control_weight"):
             object.__setattr__(self, name, positive(name, getattr(self, name)))
-        for name in ("leader_weight", "leader_terminal_weight", "safety_margin",
-                     "leader_safety_margin", "init_noise"):
+        for name in ("leader_weight", "leader_terminal_weight", "init_noise"):
             object.__setattr__(self, name, positive(name, getattr(self, name), allow_zero=True))
-        object.__setattr__(self, "control_weight", positive("control_weight", self.control_weight))
-        if self.avoid not in ("all", "leader", "none"):
-            raise InvalidArgumentError(f"avoid must be 'all', 'leader' or 'none', got {self.avoid!r}")
-        if not isinstance(self.nsb, NSBParams):
-            raise TypeError(f"nsb must be an NSBParams, got {type(self.nsb).__name__}")
+        for name in ("id", "reference_policy", "description", "thesis_figures"):
+            if not isinstance(getattr(self, name), str):
+                raise TypeError(f"{name} must be a str, got {type(getattr(self, name)).__name__}")
         if self.dt > self.duration:
             raise InvalidArgumentError(f"dt ({self.dt}) must not exceed duration ({self.duration})")
         steps = self.duration / self.dt
@@ -237,98 +219,3 @@ class Scenario:
                 return p, v
         raise InvalidArgumentError(f"init_noise = {self.init_noise} m puts two vehicles within {INITIAL_GAP} m "
                                    "of each other in 1000 draws; lower it or space the formation wider")
-
-
-# ----------------------------------------------------------------------- registry
-_REGISTRY: dict[str, Scenario] = {}
-
-
-def register(scenario: Scenario) -> Scenario:
-    """Add a scenario under its ID; IDs must look like ``Formation-<Name>-v<k>``."""
-    parts = scenario.id.split("-")
-    if len(parts) != 3 or parts[0] != "Formation" or not parts[2].startswith("v") \
-            or not parts[2][1:].isdigit() or not parts[1]:
-        raise InvalidArgumentError(f"scenario IDs look like 'Formation-<Name>-v0', got {scenario.id!r}")
-    if scenario.id in _REGISTRY:
-        raise InvalidArgumentError(f"scenario {scenario.id!r} is already registered")
-    _REGISTRY[scenario.id] = scenario
-    return scenario
-
-
-def list_scenarios() -> list[str]:
-    """Every registered scenario ID, in registration order."""
-    return list(_REGISTRY)
-
-
-def get_scenario(scenario_id: str, **overrides) -> Scenario:
-    """The registered scenario ``scenario_id``, optionally with fields replaced.
-
-    Raises
-    ------
-    UnknownScenarioError
-        For an unknown ID, with the closest registered IDs.
-    TypeError
-        For an override that is not a field of :class:`Scenario`.
-    """
-    if not isinstance(scenario_id, str):
-        raise TypeError(f"scenario_id must be a str, got {type(scenario_id).__name__}")
-    try:
-        sc = _REGISTRY[scenario_id]
-    except KeyError:
-        raise UnknownScenarioError(
-            f"no scenario {scenario_id!r} is registered.{did_you_mean(scenario_id, _REGISTRY)} "
-            f"Known IDs: formation_env.list_scenarios()"
-        ) from None
-    if overrides:
-        reject_unknown("scenario field", overrides, [f.name for f in dataclasses.fields(Scenario)
-                                                     if f.name != "id"])
-        sc = dataclasses.replace(sc, **overrides)
-    return sc
-
-
-# ------------------------------------------------------------------ thesis scenarios
-_TRI = triangle(4, 1.0)
-_LINE = StraightLine((0.0, 0.0), (1.0, 0.0))
-
-
-def _thesis(name: str, figures: str, description: str, obstacles=(), **kw) -> Scenario:
-    return register(Scenario(id=f"Formation-{name}-v0", formation=_TRI, reference=_LINE,
-                             obstacles=tuple(obstacles), thesis_figures=figures,
-                             description=description, **kw))
-
-
-_STATIC = (Obstacle((15.0, -0.3), 1.5),)
-_ONCOMING = dict(center=(40.0, -0.5), velocity=(-1.5, 0.0))
-
-_thesis("Free", "-", "No obstacles; the team starts off its slots (init_noise) and converges.",
-        init_noise=0.5)
-_thesis("StaticObstacleLeader", "7.2-7.4", "Static obstacle; only the leader avoids, d = 3r: "
-        "the whole triangle goes round it, shape intact.", _STATIC, avoid="leader")
-_thesis("StaticObstacleLeaderTight", "7.5", "Static obstacle; only the leader avoids, d = r: "
-        "followers run into the obstacle.", _STATIC, avoid="leader", leader_safety_factor=1.0)
-_thesis("StaticObstacle", "7.6-7.8", "Static obstacle; every vehicle avoids: the formation "
-        "opens round it and closes again.", _STATIC)
-_thesis("MovingObstacle", "7.9-7.12", "Small obstacle moving toward the formation.",
-        [Obstacle((35.0, 0.3), 0.4, (-1.0, 0.0))])
-_thesis("CrossingObstacle", "7.13-7.16", "Small obstacle crossing the formation's path.",
-        [Obstacle((20.0, -10.0), 0.4, (0.0, 0.5))])
-_thesis("SameDirectionObstacle", "7.17-7.20", "Small, slower obstacle moving in the formation's "
-        "direction; the team overtakes it.", [Obstacle((8.0, 0.3), 0.4, (0.4, 0.0))])
-_thesis("OncomingSmallObstacle", "7.21-7.24", "Small fast obstacle head-on at a follower's lane "
-        "(the thesis reports a graze here).", [Obstacle(radius=0.25, **_ONCOMING)])
-_thesis("OncomingBigObstacle", "7.25-7.28", "The same with a bigger obstacle.",
-        [Obstacle(radius=0.8, **_ONCOMING)])
-_thesis("AppearingSmallObstacle", "7.29-7.32", "A small obstacle appears 5 m ahead of the leader.",
-        [Obstacle((18.0, 0.2), 0.4, appear_time=13.0)])
-_thesis("AppearingBigObstacle", "7.33-7.36", "A bigger obstacle appears 6 m ahead of the leader.",
-        [Obstacle((18.0, 0.2), 1.0, appear_time=12.0)])
-_thesis("TwoObstaclesSideBySide", "7.37-7.40", "Two static obstacles side by side.",
-        [Obstacle((15.0, 2.0), 0.5), Obstacle((15.0, -2.0), 0.5)])
-_thesis("TwoObstaclesInLine", "7.41-7.44", "Two static obstacles one after the other.",
-        [Obstacle((12.0, 0.3), 0.7), Obstacle((24.0, -0.5), 0.7)])
-register(Scenario(id="Formation-RandomObstacles-v0", formation=_TRI, reference=_LINE,
-                  random_obstacles=RandomObstacles(), thesis_figures="-",
-                  description="Seeded mix of static, moving and appearing obstacles."))
-
-#: IDs of the scenarios that reproduce thesis figures.
-THESIS_SCENARIOS = tuple(i for i, s in _REGISTRY.items() if s.thesis_figures != "-")

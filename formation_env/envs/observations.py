@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import positive
-from .errors import InvalidArgumentError
-from .formation import Formation
-from .geometry import Geometry, geometry, surface_distances
+from .._validate import positive
+from ..errors import InvalidArgumentError
+from ..sim.formation import Formation
+from ..sim.geometry import Geometry, geometry, surface_distances
 
 
 class ObservationLayout:

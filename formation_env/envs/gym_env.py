@@ -17,8 +17,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .episode import Episodes, make_options
-from .errors import InvalidArgumentError
+from ..errors import InvalidArgumentError
+from .episode import Episodes
+from .options import check_reset_options, make_options
 from .rendering import RENDER_MODES, LazyRenderer
 
 ACTION_MODES = ("absolute", "residual")
@@ -65,11 +66,13 @@ class FormationEnv(gym.Env):
         self._ep = Episodes(scenario, 1, self.options, need_reference=self.residual)
         sc = self.scenario = self._ep.scenario
         self.metadata = dict(self.metadata, render_fps=round(1.0 / sc.dt))
-        self._renderer = LazyRenderer(sc, render_mode, self.metadata["render_fps"])  # checks the mode
+        self._renderer = LazyRenderer(sc, render_mode, self.metadata["render_fps"],  # checks the mode
+                                      self._ep.safety_radius)
         self.render_mode = render_mode
         self.action_space, self.observation_space = joint_spaces(self._ep)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        check_reset_options(options)
         super().reset(seed=seed)
         self._ep.reset(rngs=[self.np_random])
         return self._ep.state()[0], team_info(self._ep.infos, 0)

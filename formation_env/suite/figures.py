@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .progress import Progress
+from ..progress import Progress
 
 
 def _mpl():
@@ -67,23 +67,19 @@ def _draw_state(ax, res, k: int, colors, *, trail_from: int = 0, labels: bool = 
         ax.plot(res.p[k, [a, b], 0], res.p[k, [a, b], 1], color="0.55", lw=0.6, zorder=2)
     ax.scatter(res.p[k, :, 0], res.p[k, :, 1], c=colors, s=18, zorder=3, edgecolors="k", linewidths=0.4)
     ax.scatter(res.p_d[k, :, 0], res.p_d[k, :, 1], marker="x", c="0.4", s=12, zorder=2, linewidths=0.7)
-    if res.avoid == "leader":
-        factor, margin = sc.leader_safety_factor, sc.leader_safety_margin
-    else:
-        factor, margin = sc.safety_factor, sc.safety_margin
     for j in range(res.obs_r.size):
         if not res.obs_present[k, j]:
             continue
         c = res.obs_p[k, j, :2]
         ax.add_patch(Circle(c, res.obs_r[j], color="0.25", alpha=0.55, zorder=1))
-        ax.add_patch(Circle(c, factor * res.obs_r[j] + margin, fill=False, ls="--", lw=0.7,
-                            color="0.25", zorder=1))
+        if res.safety_radius is not None:
+            ax.add_patch(Circle(c, res.safety_radius[j], fill=False, ls="--", lw=0.7, color="0.25", zorder=1))
 
 
 def phase_plane(res, path=None, *, panels: int | None = None):
     """Phase plane (x-y) of a run; returns the figure and saves it if ``path`` is given.
 
-    Dashed circles are the safety circles of the run's avoidance mode; crosses are the
+    Dashed circles are the safety circles the run's policy keeps (``res.safety_radius``); crosses are the
     desired (nominal) slots at the snapshot time.
     """
     colors = _colors(res.p.shape[1])
@@ -154,12 +150,12 @@ def leader_controls(res, path=None):
     ld = res.scenario.formation.leader
     t = res.t[:-1]
     m = res.u.shape[2]
-    active = res.nsb_active[:, ld]
+    active = res.safety_active[:, ld]
     fig = _figure(figsize=(7.5, 2.2 * (m + 1)), layout="constrained")
     axes = fig.subplots(m + 1, 1, sharex=True).ravel()
     for a in range(m):
         ax = axes[a]
-        ax.plot(t, res.u_nash[:, ld, a], lw=0.9, ls="--", label="Nash (receding horizon)")
+        ax.plot(t, res.u_nominal[:, ld, a], lw=0.9, ls="--", label="Nash (receding horizon)")
         ax.plot(t, res.u[:, ld, a], lw=1.1, label="applied (Nash + NSB)")
         ax.fill_between(t, 0, 1, where=active, transform=ax.get_xaxis_transform(), color="tab:red",
                         alpha=0.15, lw=0, label="NSB in charge")

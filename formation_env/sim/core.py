@@ -4,19 +4,24 @@ B copies ("rows") of one scenario advance together as arrays; each row has its o
 generator, created when the row is reset with a seed and kept across later resets, so a row
 seeded with s behaves exactly like a single environment seeded with s.
 
-Array shapes (the contract of :mod:`formation_env.dynamics`): positions and velocities
+Array shapes (the contract of :mod:`formation_env.sim.dynamics`): positions and velocities
 ``(B, N, m)``, obstacles ``(B, K, m)``, times ``(B,)``.
+
+What follows from a state (the desired slots, the obstacles now, the geometry, the surface
+distances) is computed once per state and kept in one memo, emptied whenever the state changes; the
+batch-size-specialised kernels are in :mod:`formation_env.sim.fastpaths`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InvalidArgumentError, ShapeError
 from . import obstacles as obstacle_arrays
 from .dynamics import step as zoh_step
-from .errors import InvalidArgumentError, ShapeError
+from .fastpaths import PAIRWISE_MAX_VEHICLES, EdgeRows, nearest_vehicle_distance
 from .geometry import Geometry, geometry, norm, surface_distances
-from .scenarios import Scenario
+from .scenario import Scenario
 from .state import StateLayout
 
 
@@ -60,28 +65,10 @@ class BatchCore:
         #: each row's scenario with its random parts drawn (set by reset)
         self.realized: list[Scenario] = [scenario] * B
         self._r = scenario.control_weight                                               # R_ii = r I
-        # e^T G_i e = sum over the edges k incident to i of lambda_k |e_head - e_tail|^2, plus
-        # g |e_leader|^2 for the leader (G_i is never formed). Rows of "edge" errors: the q
-        # edges, a zero row q (padding) and the leader's own error q + 1; each player gathers
-        # its incident rows, padded with row q, and its tracking row last (row q if not the leader)
-        q, lead = len(f.edges), f.leader
-        inc = [[k for k, e in enumerate(f.edges) if i in e] for i in range(N)]
-        deg = max((len(x) for x in inc), default=0)
-        self._incident = np.array([x + [q] * (deg - len(x)) + [q + 1 if i == lead else q]
-                                   for i, x in enumerate(inc)], dtype=int)           # (N, deg + 1)
-        self._lam = np.array(list(f.running_weights) + [0.0, scenario.leader_weight])  # (q + 2,)
-        self._rows_T = np.vstack([f.incidence.T, np.zeros((1, N)), np.eye(N)[lead]])  # (q + 2, N), ±1/0
-        self._tails = np.array([e[0] for e in f.edges] + [0, lead], dtype=int)
-        self._heads = np.array([e[1] for e in f.edges] + [0, lead], dtype=int)
-        self._version = 0
-        self._cache_version = -1
-        self._cache: tuple = ()
-        self._geometry_version = -1
-        self._geometry: Geometry | None = None
-        self._surface_version = -1
-        self._surface: np.ndarray | None = None
-        self._table: tuple | None = None
-        self._obs_table: tuple | None = None
+        self._edges = EdgeRows(f.edges, f.running_weights, f.leader, scenario.leader_weight, N)
+        self._memo: dict = {}      # what follows from the current state; emptied whenever it changes
+        self._table: tuple | None = None        # the reference at every step (it depends on time only)
+        self._obs_table: tuple | None = None    # one row's obstacles at every step (reset clears it)
 
     # ------------------------------------------------------------------ episodes
     def reset(self, rows=None, seeds=None, rngs=None) -> None:
@@ -106,7 +93,7 @@ class BatchCore:
             self.obs_center[row], self.obs_velocity[row] = arr["center"], arr["velocity"]
             self.obs_radius[row], self.obs_appear[row] = arr["radius"], arr["appear"]
             self.steps[row] = 0
-        self._version += 1
+        self._memo = {}
         self._obs_table = None
 
     @property
@@ -124,26 +111,29 @@ class BatchCore:
         return self._table
 
     def _derived(self) -> tuple:
-        """Everything that follows from the time alone, computed once per step."""
-        if self._cache_version != self._version:
-            p_tab, v_tab, a_tab = self._desired_table()
-            arrays = {"center": self.obs_center, "velocity": self.obs_velocity, "appear": self.obs_appear}
-            if self.B == 1 and self.steps[0] < len(p_tab):  # one row: tables of the episode, plain indexing
-                k = int(self.steps[0])
-                p_d, v_d, a_ref = p_tab[k:k + 1], v_tab[k:k + 1], a_tab[k:k + 1]
-                if self._obs_table is None:  # the same products as at_time(t) below, for every step at once
-                    self._obs_table = obstacle_arrays.at_time(arrays, np.arange(len(p_tab))[:, None] * self.scenario.dt)
-                pos, present = self._obs_table[0][k], self._obs_table[2][k]
-            else:
-                t = self.t
-                if self.steps.max() < len(p_tab):
-                    p_d, v_d, a_ref = p_tab[self.steps], v_tab[self.steps], a_tab[self.steps]
-                else:  # stepped past the episode length (allowed; truncation is the caller's)
-                    p_d, v_d, a_ref = self.scenario.desired(t)
-                pos, _, present = obstacle_arrays.at_time(arrays, t)
-            self._cache = (p_d, v_d, a_ref, pos, present)
-            self._cache_version = self._version
-        return self._cache
+        d = self._memo.get("derived")
+        if d is None:
+            d = self._memo["derived"] = self._time_dependent()
+        return d
+
+    def _time_dependent(self) -> tuple:
+        """Desired slots, velocities, reference acceleration, obstacle positions and presence now."""
+        p_tab, v_tab, a_tab = self._desired_table()
+        arrays = {"center": self.obs_center, "velocity": self.obs_velocity, "appear": self.obs_appear}
+        if self.B == 1 and self.steps[0] < len(p_tab):
+            # one row (the PettingZoo and Gymnasium envs): slices of tables of the whole episode; the
+            # obstacle table holds the same products as at_time(t) below, for every step at once
+            k = int(self.steps[0])
+            if self._obs_table is None:
+                self._obs_table = obstacle_arrays.at_time(arrays, np.arange(len(p_tab))[:, None] * self.scenario.dt)
+            return (p_tab[k:k + 1], v_tab[k:k + 1], a_tab[k:k + 1], self._obs_table[0][k], self._obs_table[2][k])
+        t = self.t
+        if self.steps.max() < len(p_tab):
+            p_d, v_d, a_ref = p_tab[self.steps], v_tab[self.steps], a_tab[self.steps]
+        else:  # stepped past the episode length (allowed; truncation is the caller's)
+            p_d, v_d, a_ref = self.scenario.desired(t)
+        pos, _, present = obstacle_arrays.at_time(arrays, t)
+        return p_d, v_d, a_ref, pos, present
 
     def desired(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Desired slots and velocities (B, N, m), reference acceleration (B, m). Read-only use."""
@@ -156,22 +146,23 @@ class BatchCore:
 
     def geometry(self) -> Geometry:
         """Errors to the slots and obstacle distances of the current state, computed once per state."""
-        if self._geometry_version != self._version:
+        g = self._memo.get("geometry")
+        if g is None:
             p_d, v_d, _ = self.desired()
-            self._geometry = geometry(self.p, self.v, p_d, v_d, self.obstacles()[0],
-                                      vehicle_distances=self.B * self.N <= 512)
-            self._geometry_version = self._version
-        return self._geometry
+            g = self._memo["geometry"] = geometry(self.p, self.v, p_d, v_d, self.obstacles()[0],
+                                                  vehicle_distances=self.B * self.N <= PAIRWISE_MAX_VEHICLES)
+        return g
 
     def surfaces(self) -> np.ndarray:
         """Distances from every vehicle's centre to every obstacle's surface, (B, N, K). Read-only use.
 
         ``inf`` for an obstacle not present; computed once per state (contacts and observations).
         """
-        if self._surface_version != self._version:
-            self._surface = surface_distances(self.geometry().obs_dist, self.obs_radius, self.obstacles()[2])
-            self._surface_version = self._version
-        return self._surface
+        d = self._memo.get("surfaces")
+        if d is None:
+            d = self._memo["surfaces"] = surface_distances(self.geometry().obs_dist, self.obs_radius,
+                                                           self.obstacles()[2])
+        return d
 
     def state(self) -> np.ndarray:
         """The global state of every row, (B, state_dim) float64 (see :mod:`formation_env.state`)."""
@@ -205,7 +196,7 @@ class BatchCore:
         """Advance every row by one step with accelerations ``u`` (B, N, m) (already checked)."""
         self.p, self.v = zoh_step(self.p, self.v, u, self.scenario.dt)
         self.steps += 1
-        self._version += 1
+        self._memo = {}
 
     # ------------------------------------------------------------------ costs, contacts
     def running_costs(self, u: np.ndarray) -> dict[str, np.ndarray]:
@@ -214,25 +205,8 @@ class BatchCore:
         ``formation + tracking = e^T G_i e`` (thesis eq. 14/18 in error coordinates; the
         tracking term is the leader's ``g |z_leader - z_ref|^2``), ``control = u_i^T R_ii u_i``.
         """
-        err = self.geometry().err                                                  # (B, N, 2m)
-        # the rows' errors: as a product with the ±1/0 matrix for small batches (exact), by
-        # gathers for large ones
-        if self.B <= 64:
-            dq = self._rows_T @ err                                                  # (B, q + 2, 2m)
-        else:
-            dq = np.take(err, self._heads, axis=1) - np.take(err, self._tails, axis=1)
-            dq[:, -1] = err[:, self.scenario.formation.leader]
-        per = (np.add.reduce(dq * dq, axis=2) * self._lam).take(self._incident, axis=1)     # (B, N, deg + 1)
-        edges = per[:, :, :-1]
-        # the same order of additions for every batch size: short axes (< 8) are summed in
-        # order by numpy; longer ones (pairwise) slice by slice
-        if edges.shape[2] < 8:
-            formation = np.add.reduce(edges, axis=2)
-        else:
-            formation = np.zeros((self.B, self.N))
-            for j in range(edges.shape[2]):
-                formation += edges[:, :, j]
-        return {"formation": formation, "tracking": per[:, :, -1], "control": self._r * np.add.reduce(u * u, axis=2)}
+        formation, tracking = self._edges.costs(self.geometry().err)
+        return {"formation": formation, "tracking": tracking, "control": self._r * np.add.reduce(u * u, axis=2)}
 
     def clearances(self) -> tuple[np.ndarray, np.ndarray]:
         """Smallest clearance of every vehicle to a present obstacle and to another vehicle, (B, N).
@@ -240,7 +214,7 @@ class BatchCore:
         Clearances are surface to surface (vehicles are discs of ``vehicle_radius``); ``inf``
         where there is nothing to be near. Negative means contact.
         """
-        rv, p, B, N, m = self.scenario.vehicle_radius, self.p, self.B, self.N, self.m
+        rv, p, B, N = self.scenario.vehicle_radius, self.p, self.B, self.N
         if self.K:
             obs = np.minimum.reduce(self.surfaces() - rv, axis=2)                     # absent: inf
         else:
@@ -250,14 +224,7 @@ class BatchCore:
         g = self.geometry()
         if g.veh_dist is not None:  # small batches: distances of the geometry, few calls
             return obs, np.minimum.reduce(g.veh_dist, axis=2) - 2 * rv
-        # large batches: one vehicle at a time keeps the temporaries at (B, N)
-        x = [p[:, :, a] for a in range(m)]
-        best = np.full((B, N), np.inf)
-        for j in range(N):
-            d2 = sum((x[a] - x[a][:, j:j + 1]) ** 2 for a in range(m))
-            d2[:, j] = np.inf
-            np.minimum(best, d2, out=best)
-        return obs, np.sqrt(best) - 2 * rv
+        return obs, nearest_vehicle_distance(p) - 2 * rv
 
     def slot_errors(self) -> np.ndarray:
         """Distance of every vehicle from its desired slot [m], (B, N)."""

@@ -6,14 +6,18 @@
 * ``avoid="none"``: the Nash command alone.
 * ``avoid="all"``: every vehicle runs NSB on its own command; the formation gives way
   during the avoidance and recovers after it (thesis Fig. 7.6 onwards). The other vehicles
-  are obstacles of this layer too, with safety distance ``scenario.vehicle_safety_distance``
+  are obstacles of this layer too, with safety distance ``params.vehicle_safety_distance``
   (centre to centre): vehicles pushed aside by an obstacle would otherwise run into each
   other, which the thesis's obstacle task does not cover.
 * ``avoid="leader"``: NSB shapes the formation's reference, the point every slot follows,
-  with the leader's safety radius ``d = leader_safety_factor * r``. The whole team then
+  with the leader's safety radius ``d = leader_safety_factor * r + leader_safety_margin``. The whole team then
   moves around the obstacle and keeps its shape (thesis Figs. 7.2 and 7.5). Pushing only the
   leader's command would not do: the Nash followers expect the leader to return to its
   reference and drive straight on.
+
+The controller's settings are a :class:`NashNSBParams`; :data:`PRESETS` holds the thesis's
+configurations under their policy-registry names, and a scenario's ``reference_policy``
+names the one its figure uses.
 
 The policy keeps a little memory between calls: the hysteresis flags and kept sides of the
 obstacle tasks and, in leader mode, the shaped reference. It is advanced by the time stored
@@ -23,15 +27,20 @@ step (calls are idempotent), a call at an earlier time restarts that batch row.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+import functools
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from .dynamics import step as zoh_step
-from .errors import InvalidArgumentError
+from .._validate import positive
+from ..errors import InvalidArgumentError
+from ..sim.dynamics import step as zoh_step
+from ..sim.state import batch_mask
 from .game import FormationGame
 from .nsb import NSBParams, nsb_command
-from .state import StateLayout
+from .policy import Policy, PolicyStep
+from .registry import register_policy
 
 AVOID_MODES = ("all", "leader", "none")
 
@@ -41,69 +50,130 @@ SHAPER_GAINS = (0.1, 2 * 0.1 ** 0.5)
 
 
 @dataclass(frozen=True)
-class PolicyStep:
-    """Everything one call computes, batched (B, ...).
+class NashNSBParams:
+    """Settings of :class:`NashNSBBCPolicy` (frozen, validated).
 
-    Attributes
+    Parameters
     ----------
-    u : (B, N, m) commanded accelerations [m/s^2] (after saturation, if any)
-    u_nash : (B, N, m) the Nash formation command alone
-    nsb_active : (B, N) whether the obstacle task is in charge of each vehicle (in leader
-        mode the leader's row says whether it shapes the formation's reference)
-    saturated : (B, N) whether a command hit ±u_max
+    avoid : {"all", "leader", "none"}
+        Who avoids obstacles (see the module docstring).
+    horizon : float
+        Game horizon T [s] of the receding-horizon Nash game (thesis: 10).
+    safety_factor, safety_margin : float
+        Safety radius ``d = safety_factor * r + safety_margin`` [m] in ``avoid="all"`` mode.
+    leader_safety_factor, leader_safety_margin : float
+        The same for ``avoid="leader"`` (thesis: d = 3 r in Fig. 7.2, d = r in Fig. 7.5).
+    vehicle_safety_distance : float
+        In ``avoid="all"`` mode vehicles also keep this distance [m] from each other
+        (centre to centre).
+    nsb : NSBParams
+        Gains of the obstacle task.
+    saturate : bool
+        Clip commands component-wise to ``±scenario.u_max`` (the actuator limit and the
+        action space of the environments).
     """
 
-    u: np.ndarray
-    u_nash: np.ndarray
-    nsb_active: np.ndarray
-    saturated: np.ndarray
+    avoid: str = "all"
+    horizon: float = 10.0
+    safety_factor: float = 1.0
+    safety_margin: float = 0.6
+    leader_safety_factor: float = 3.0
+    leader_safety_margin: float = 0.0
+    vehicle_safety_distance: float = 0.5
+    nsb: NSBParams = field(default_factory=NSBParams)
+    saturate: bool = True
+
+    def __post_init__(self) -> None:
+        if self.avoid not in AVOID_MODES:
+            raise InvalidArgumentError(f"avoid must be one of {AVOID_MODES}, got {self.avoid!r}")
+        for name in ("horizon", "safety_factor", "leader_safety_factor", "vehicle_safety_distance"):
+            object.__setattr__(self, name, positive(name, getattr(self, name)))
+        for name in ("safety_margin", "leader_safety_margin"):
+            object.__setattr__(self, name, positive(name, getattr(self, name), allow_zero=True))
+        if not isinstance(self.nsb, NSBParams):
+            raise TypeError(f"nsb must be an NSBParams, got {type(self.nsb).__name__}")
+        if not isinstance(self.saturate, (bool, np.bool_)):
+            raise TypeError(f"saturate must be a bool, got {self.saturate!r}")
+
+    def safety_radius(self, obs_r):
+        """Safety radius ``d`` [m] of obstacles of radius ``obs_r`` in this avoidance mode.
+
+        The one place this rule is written: the controller, the environments' frames and the
+        result figures all call it. None when no vehicle avoids (``avoid="none"``).
+        """
+        if self.avoid == "none":
+            return None
+        if self.avoid == "leader":
+            return self.leader_safety_factor * np.asarray(obs_r) + self.leader_safety_margin
+        return self.safety_factor * np.asarray(obs_r) + self.safety_margin
 
 
-class NashNSBBCPolicy:
+#: The thesis's configurations, under their names in the policy registry.
+PRESETS: dict[str, NashNSBParams] = {
+    "nash-nsb-all": NashNSBParams(avoid="all"),                                   # Fig. 7.6 onwards
+    "nash-nsb-leader-3r": NashNSBParams(avoid="leader", leader_safety_factor=3.0),  # Fig. 7.2
+    "nash-nsb-leader-r": NashNSBParams(avoid="leader", leader_safety_factor=1.0),   # Fig. 7.5
+    "nash": NashNSBParams(avoid="none"),                                          # no obstacle layer
+}
+
+#: one-line descriptions of the presets (the evaluation reports show them)
+PRESET_DESCRIPTIONS = {
+    "nash-nsb-all": "reference: Nash + NSB, every vehicle avoids (thesis Fig. 7.6 on)",
+    "nash-nsb-leader-3r": "reference: Nash + NSB, only the leader avoids, d = 3r (Fig. 7.2)",
+    "nash-nsb-leader-r": "reference: Nash + NSB, only the leader avoids, d = r (Fig. 7.5)",
+    "nash": "Nash formation command, no avoidance",
+}
+
+
+def scenario_params(scenario) -> NashNSBParams:
+    """The preset a scenario's ``reference_policy`` names, or the default (every vehicle avoids)."""
+    return PRESETS.get(scenario.reference_policy, PRESETS["nash-nsb-all"])
+
+
+class NashNSBBCPolicy(Policy):
     """Receding-horizon Nash formation control with null-space-based obstacle avoidance.
 
     Parameters
     ----------
     scenario : Scenario
-        Supplies the formation, the game weights, dt, the horizon and the avoidance
-        parameters.
+        Supplies the formation, the game weights, dt and u_max.
     avoid : {"all", "leader", "none"}, optional
-        Who avoids obstacles; the scenario's default when omitted.
-    nsb : NSBParams, optional
-        Gains of the obstacle task; the scenario's when omitted.
-    saturate : bool, optional
-        Clip commands component-wise to ``±scenario.u_max`` (the actuator limit and the
-        action space of the environments). Default True.
+        Who avoids obstacles; replaces ``params.avoid``.
+    params : NashNSBParams, optional
+        The controller's settings; by default the preset the scenario's ``reference_policy``
+        names (:func:`scenario_params`).
+    nsb, saturate : optional
+        Replace ``params.nsb`` and ``params.saturate``.
 
     Notes
     -----
-    ``policy(state)`` maps the global state (:mod:`formation_env.state`) to accelerations:
+    ``policy(state)`` maps the global state (:mod:`formation_env.sim.state`) to accelerations:
     ``(state_dim,) -> (N, m)`` and ``(B, state_dim) -> (B, N, m)``.
     """
 
-    def __init__(self, scenario, avoid: str | None = None, *, nsb: NSBParams | None = None,
-                 saturate: bool = True) -> None:
-        avoid = scenario.avoid if avoid is None else avoid
-        if avoid not in AVOID_MODES:
-            raise InvalidArgumentError(f"avoid must be one of {AVOID_MODES}, got {avoid!r}")
-        if nsb is not None and not isinstance(nsb, NSBParams):
-            raise TypeError(f"nsb must be an NSBParams, got {type(nsb).__name__}")
-        self.scenario = scenario
-        self.avoid = avoid
-        self.nsb = scenario.nsb if nsb is None else nsb
-        self.saturate = bool(saturate)
+    description = "Nash + NSB (the thesis's controller)"
+
+    def __init__(self, scenario, avoid: str | None = None, *, params: NashNSBParams | None = None,
+                 nsb: NSBParams | None = None, saturate: bool | None = None) -> None:
+        super().__init__(scenario)
+        if params is None:
+            params = scenario_params(scenario)
+        elif not isinstance(params, NashNSBParams):
+            raise TypeError(f"params must be a NashNSBParams, got {type(params).__name__}")
+        changes = {k: v for k, v in (("avoid", avoid), ("nsb", nsb), ("saturate", saturate)) if v is not None}
+        self.params = dataclasses.replace(params, **changes) if changes else params
+        self.avoid, self.nsb, self.saturate = self.params.avoid, self.params.nsb, bool(self.params.saturate)
         f = scenario.formation
-        self.game = FormationGame(f, scenario.horizon, leader_weight=scenario.leader_weight,
+        self.game = FormationGame(f, self.params.horizon, leader_weight=scenario.leader_weight,
                                   leader_terminal_weight=scenario.leader_terminal_weight,
                                   control_weight=scenario.control_weight)
         sol = self.game.solve()
         self._K2 = sol.gain_axis                             # (N, 2N), per axis
-        self.layout = StateLayout(f.n_vehicles, f.dim, scenario.n_obstacle_slots)
-        if avoid == "leader":
-            self._factor, self._margin = scenario.leader_safety_factor, scenario.leader_safety_margin
-        else:
-            self._factor, self._margin = scenario.safety_factor, scenario.safety_margin
         self._mem: dict | None = None
+
+    def safety_radius(self, obs_r):
+        """``params.safety_radius``: None when no vehicle avoids (``avoid="none"``)."""
+        return self.params.safety_radius(obs_r)
 
     @property
     def gain(self) -> np.ndarray:
@@ -113,16 +183,6 @@ class NashNSBBCPolicy:
     def reset(self) -> None:
         """Forget the memory of every batch row."""
         self._mem = None
-
-    def __call__(self, state) -> np.ndarray:
-        arr, batched = self.layout.validate(state)
-        u = self._act(arr).u
-        return u if batched else u[0]
-
-    def act(self, state) -> PolicyStep:
-        """Like calling the policy, but return every intermediate signal (always batched)."""
-        arr, _ = self.layout.validate(state)
-        return self._act(arr)
 
     # ------------------------------------------------------------------ internals
     def _memory(self, t: np.ndarray) -> dict:
@@ -168,7 +228,7 @@ class NashNSBBCPolicy:
     def _act(self, arr: np.ndarray) -> PolicyStep:
         s = self.layout.unpack(arr)
         mem = self._memory(s["t"])
-        d = self._factor * s["obs_r"] + self._margin
+        d = self.params.safety_radius(s["obs_r"])
         a_ref, e = s["a_ref"], s["e"]
         if self.avoid == "leader":
             ld = self.scenario.formation.leader
@@ -196,7 +256,7 @@ class NashNSBBCPolicy:
             # the obstacles, then every other vehicle as an obstacle too
             u, act, side = nsb_command(s["p"], s["v"], u_nash, s["obs_p"], s["obs_v"], s["obs_present"], d,
                                        mem["active_in"], mem["side_in"], self.nsb,
-                                       vehicle_distance=self.scenario.vehicle_safety_distance)
+                                       vehicle_distance=self.params.vehicle_safety_distance)
             mem["active_out"], mem["side_out"] = act, side
             nsb_active = act.any(axis=2)
         elif self.avoid == "leader":
@@ -207,9 +267,14 @@ class NashNSBBCPolicy:
             saturated = (np.abs(u) > lim).any(axis=2)
             u = np.clip(u, -lim, lim)
         self._mem = mem
-        return PolicyStep(u=u, u_nash=u_nash, nsb_active=nsb_active, saturated=saturated)
+        return PolicyStep(u=u, u_nominal=u_nash, safety_active=nsb_active, saturated=saturated)
 
 
-def batch_mask(mask: np.ndarray, like: np.ndarray) -> np.ndarray:
-    """A (B,) mask shaped to broadcast against an array with a leading batch axis."""
-    return mask.reshape(mask.shape + (1,) * (np.ndim(like) - 1))
+
+def _from_preset(preset: str, scenario, seed=None) -> NashNSBBCPolicy:
+    """Registry factory of a preset (a module-level function: picklable with ``functools.partial``)."""
+    return NashNSBBCPolicy(scenario, params=PRESETS[preset])
+
+
+for _name in PRESETS:
+    register_policy(_name, functools.partial(_from_preset, _name), PRESET_DESCRIPTIONS[_name])

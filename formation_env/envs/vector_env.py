@@ -16,8 +16,9 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .episode import Episodes, make_options
+from .episode import Episodes
 from .gym_env import check_action_mode, joint_spaces
+from .options import check_reset_options, make_options
 from .rendering import RENDER_MODES, LazyRenderer
 
 
@@ -46,7 +47,8 @@ class FormationVectorEnv(VectorEnv):
         sc = self.scenario = self._ep.scenario
         self.num_envs = self._ep.core.B
         self.metadata = dict(self.metadata, render_fps=round(1.0 / sc.dt))
-        self._renderer = LazyRenderer(sc, render_mode, self.metadata["render_fps"])  # checks the mode
+        self._renderer = LazyRenderer(sc, render_mode, self.metadata["render_fps"],  # checks the mode
+                                      self._ep.safety_radius)
         self.render_mode = render_mode
         self.single_action_space, self.single_observation_space = joint_spaces(self._ep)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -54,6 +56,7 @@ class FormationVectorEnv(VectorEnv):
         self._autoreset = np.zeros(self.num_envs, bool)
 
     def reset(self, *, seed=None, options: dict | None = None):
+        check_reset_options(options)
         B = self.num_envs
         if seed is None:
             seeds = [None] * B

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InvalidArgumentError
+from ..errors import InvalidArgumentError
 
 RENDER_MODES = ("human", "rgb_array")
 
 
 class Renderer:
-    """Draws frames of one row of a :class:`~formation_env.core.BatchCore`.
+    """Draws frames of one row of a :class:`~formation_env.sim.core.BatchCore`.
 
     Parameters
     ----------
@@ -23,12 +23,12 @@ class Renderer:
     mode : {"human", "rgb_array"}
     fps : float
         Frames per second of "human" mode.
-    safety : tuple (factor, margin)
-        Safety circles drawn at ``factor * r + margin`` (those of the scenario's default
-        avoidance mode).
+    safety_radius : callable or None
+        ``safety_radius(obs_r) -> radii or None``: the dashed safety circles (those of the
+        environment's reference controller, :meth:`Policy.safety_radius`).
     """
 
-    def __init__(self, scenario, mode: str, fps: float, safety: tuple[float, float],
+    def __init__(self, scenario, mode: str, fps: float, safety_radius=None,
                  size: tuple[int, int] = (640, 360)) -> None:
         if mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {mode!r}")
@@ -38,7 +38,7 @@ class Renderer:
             from matplotlib.figure import Figure
         except ImportError as exc:  # pragma: no cover - matplotlib is a runtime dependency
             raise ImportError("rendering needs matplotlib: pip install matplotlib") from exc
-        self.scenario, self.mode, self.fps, self.safety = scenario, mode, fps, safety
+        self.scenario, self.mode, self.fps, self.safety_radius = scenario, mode, fps, safety_radius
         self._cmap = matplotlib.colormaps["tab10"]
         dpi = 80
         if mode == "human":
@@ -63,11 +63,12 @@ class Renderer:
         ax.scatter(p_d[:, 0], p_d[:, 1], marker="x", c="0.45", s=14, zorder=2)
         colors = [self._cmap(i % 10) for i in range(len(p))]
         ax.scatter(p[:, 0], p[:, 1], c=colors, s=30, edgecolors="k", linewidths=0.5, zorder=3)
-        factor, margin = self.safety
-        for c, r, here in zip(obs_p, obs_r, present, strict=True):
+        d = self.safety_radius(obs_r) if self.safety_radius is not None else None
+        for k, (c, r, here) in enumerate(zip(obs_p, obs_r, present, strict=True)):
             if here:
                 ax.add_patch(Circle(c[:2], r, color="0.3", alpha=0.6, zorder=1))
-                ax.add_patch(Circle(c[:2], factor * r + margin, fill=False, ls="--", lw=0.8, color="0.3"))
+                if d is not None:
+                    ax.add_patch(Circle(c[:2], d[k], fill=False, ls="--", lw=0.8, color="0.3"))
         cx, cy = p_d[f.leader, 0], p_d[f.leader, 1]
         ax.set_xlim(cx - 14, cx + 6)
         ax.set_ylim(cy - 5.6, cy + 5.6)
@@ -89,10 +90,10 @@ class Renderer:
 class LazyRenderer:
     """What every front end holds: a :class:`Renderer` made on the first frame, if any."""
 
-    def __init__(self, scenario, mode: str | None, fps: float) -> None:
+    def __init__(self, scenario, mode: str | None, fps: float, safety_radius=None) -> None:
         if mode is not None and mode not in RENDER_MODES:
             raise InvalidArgumentError(f"render_mode must be one of {RENDER_MODES} or None, got {mode!r}")
-        self.scenario, self.mode, self.fps = scenario, mode, fps
+        self.scenario, self.mode, self.fps, self.safety_radius = scenario, mode, fps, safety_radius
         self._renderer: Renderer | None = None
 
     def frame(self, core, row: int = 0):
@@ -100,10 +101,7 @@ class LazyRenderer:
         if self.mode is None:
             return None
         if self._renderer is None:
-            sc = self.scenario
-            safety = (sc.leader_safety_factor, sc.leader_safety_margin) if sc.avoid == "leader" \
-                else (sc.safety_factor, sc.safety_margin)
-            self._renderer = Renderer(sc, self.mode, self.fps, safety)
+            self._renderer = Renderer(self.scenario, self.mode, self.fps, self.safety_radius)
         op, _, pres = core.obstacles()
         return self._renderer.draw(core.p[row], core.desired()[0][row], op[row], core.obs_radius[row],
                                    pres[row], float(core.t[row]))

@@ -34,10 +34,10 @@ import numpy as np
 import scipy.integrate
 import scipy.linalg
 
-from ._validate import positive
-from .dynamics import zoh_matrices
-from .errors import InvalidArgumentError, NoEquilibriumError
-from .formation import Formation
+from .._validate import positive
+from ..errors import InvalidArgumentError, NoEquilibriumError
+from ..sim.dynamics import zoh_matrices
+from ..sim.formation import Formation
 
 #: |H| above this (relative to |H_f|) is taken as a finite escape of the Riccati solution.
 ESCAPE_FACTOR = 1e8

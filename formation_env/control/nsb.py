@@ -56,7 +56,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import positive
+from .._validate import positive
 
 
 @dataclass(frozen=True)

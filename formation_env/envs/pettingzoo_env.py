@@ -16,8 +16,9 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from .episode import INFO_KEYS, Episodes, make_options
-from .errors import InvalidArgumentError, ShapeError
+from ..errors import InvalidArgumentError, ShapeError
+from .episode import INFO_KEYS, Episodes
+from .options import check_reset_options, make_options
 from .rendering import RENDER_MODES, LazyRenderer
 
 
@@ -33,7 +34,8 @@ class FormationParallelEnv(ParallelEnv):
         sc = self.scenario = self._ep.scenario
         f = sc.formation
         self.metadata = dict(self.metadata, render_fps=round(1.0 / sc.dt))
-        self._renderer = LazyRenderer(sc, render_mode, self.metadata["render_fps"])  # checks the mode
+        self._renderer = LazyRenderer(sc, render_mode, self.metadata["render_fps"],  # checks the mode
+                                      self._ep.safety_radius)
         self.render_mode = render_mode
         order = [f.leader] + [i for i in range(f.n_vehicles) if i != f.leader]
         self._index = {f"vehicle_{i}": i for i in order}
@@ -67,6 +69,7 @@ class FormationParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options: dict | None = None):
+        check_reset_options(options, warn=True)
         self._ep.reset(seeds=[seed])
         self.agents = list(self.possible_agents)
         return self._observations(), self._infos()

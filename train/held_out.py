@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from formation_env import NashNSBBCPolicy
+from formation_env import make_policy
 
 
 def team_episodes(env, act) -> dict:
@@ -39,10 +39,10 @@ def reference_score(env) -> dict:
     """:func:`team_episodes` of the reference controller (residual mode: a zero residual)."""
     if env.mode == "residual":
         return team_episodes(env, lambda obs: np.zeros((env.num_envs,) + env.action_space.shape, np.float32))
-    ref = NashNSBBCPolicy(env.scenario)
+    ref = make_policy(env.scenario.reference_policy, env.scenario)
 
     def act(_obs):
-        u = ref(env._ep.state()) / env.scale
+        u = ref(env.states()) / env.scale
         return np.clip(u.reshape(env.num_envs, -1), -1.0, 1.0).astype(np.float32)
     return team_episodes(env, act)
 

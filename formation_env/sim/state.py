@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InvalidArgumentError, ShapeError
+from ..errors import InvalidArgumentError, ShapeError
 
 
 @dataclass(frozen=True)
@@ -112,3 +112,8 @@ class StateLayout:
         if self.k and np.any(ob[:, :, 2 * self.m] <= 0):
             raise InvalidArgumentError("state has an obstacle radius <= 0; radii must be > 0")
         return arr, batched
+
+
+def batch_mask(mask: np.ndarray, like: np.ndarray) -> np.ndarray:
+    """A (B,) mask shaped to broadcast against an array with a leading batch axis."""
+    return mask.reshape(mask.shape + (1,) * (np.ndim(like) - 1))

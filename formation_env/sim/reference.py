@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.interpolate
 
-from ._validate import finite_array, frozen, positive
-from .errors import InvalidArgumentError
+from .._validate import finite_array, frozen, positive
+from ..errors import InvalidArgumentError
 
 
 @dataclass(frozen=True, eq=False)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import finite_array, frozen, positive
+from .._validate import finite_array, frozen, positive
 
 
 @dataclass(frozen=True, eq=False)

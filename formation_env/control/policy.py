@@ -1,0 +1,179 @@
+"""The policy interface every controller implements: the reference, baselines, trained models.
+
+A policy is built for one scenario and maps the global state (:mod:`formation_env.sim.state`)
+to accelerations: ``policy(state)`` takes ``(state_dim,)`` to ``(N, m)`` and
+``(B, state_dim)`` to ``(B, N, m)``; ``policy.act(state)`` returns every signal of the call
+as a batched :class:`PolicyStep`; ``policy.reset()`` forgets any memory. A subclass writes
+``_act(states (B, state_dim)) -> PolicyStep`` only; the states it gets are validated.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PolicyMismatchError, ShapeError
+from ..sim.scenario import Scenario
+from ..sim.state import StateLayout
+
+
+@dataclass(frozen=True)
+class PolicyStep:
+    """Everything one call of a policy computes, batched (B, ...).
+
+    Attributes
+    ----------
+    u : (B, N, m)
+        The command [m/s^2], as applied (after any safety layer and saturation).
+    u_nominal : (B, N, m)
+        The nominal command before any safety layer (the Nash command for the reference,
+        the formation part for consensus + APF; the command itself for policies without
+        a safety layer).
+    safety_active : (B, N) bool
+        Whether a safety layer changed the vehicle's command this call (the NSB obstacle
+        task in charge, the CBF filter moving it, a potential field pushing it).
+    saturated : (B, N) bool
+        Whether the vehicle's command hit ±u_max.
+    """
+
+    u: np.ndarray
+    u_nominal: np.ndarray
+    safety_active: np.ndarray
+    saturated: np.ndarray
+
+    @property
+    def u_nash(self) -> np.ndarray:
+        """Old name of :attr:`u_nominal` (release 0.1)."""
+        return self.u_nominal
+
+    @property
+    def nsb_active(self) -> np.ndarray:
+        """Old name of :attr:`safety_active` (release 0.1)."""
+        return self.safety_active
+
+
+class Policy(abc.ABC):
+    """A controller acting from the global state of one scenario (see the module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario the policy is built for; its team, dt and u_max fix what the policy
+        may be used on (:meth:`check_scenario`).
+    """
+
+    #: short description shown in the evaluation reports
+    description = ""
+
+    def __init__(self, scenario: Scenario) -> None:
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+        self.scenario = scenario
+        f = scenario.formation
+        self.layout = StateLayout(f.n_vehicles, f.dim, scenario.n_obstacle_slots)
+        #: label of the policy in results (its registry name when made by ``make_policy``)
+        self.name = type(self).__name__
+
+    def __call__(self, state) -> np.ndarray:
+        arr, batched = self.layout.validate(state)
+        u = self._act(arr).u
+        return u if batched else u[0]
+
+    def act(self, state) -> PolicyStep:
+        """Like calling the policy, but return every signal of the call (always batched)."""
+        arr, _ = self.layout.validate(state)
+        return self._act(arr)
+
+    def reset(self) -> None:  # noqa: B027 - a hook: most policies have no memory
+        """Forget any memory (none by default); call it before a new episode."""
+
+    def safety_radius(self, obs_r) -> np.ndarray | None:
+        """The distance [m] the policy keeps from the centre of obstacles of radius ``obs_r``.
+
+        None for a policy that keeps no such distance (the default); figures and frames draw
+        these circles.
+        """
+        return None
+
+    def check_scenario(self, scenario: Scenario, where: str = "this scenario") -> None:
+        """Refuse a scenario whose team, obstacle slots, dt or u_max differ from the policy's own.
+
+        Raises
+        ------
+        PolicyMismatchError
+            Naming what differs, the policy's value and the scenario's.
+        """
+        mine = self.scenario
+        if scenario is mine:
+            return
+        diffs = []
+        if scenario.formation._key != mine.formation._key:
+            diffs.append(f"team (N = {mine.formation.n_vehicles}, m = {mine.formation.dim}, its offsets, "
+                         f"edges and weights) vs N = {scenario.formation.n_vehicles}, m = {scenario.formation.dim}")
+        if scenario.n_obstacle_slots != mine.n_obstacle_slots:
+            diffs.append(f"obstacle slots {mine.n_obstacle_slots} vs {scenario.n_obstacle_slots}")
+        for name in ("dt", "u_max"):
+            if getattr(scenario, name) != getattr(mine, name):
+                diffs.append(f"{name} {getattr(mine, name)} vs {getattr(scenario, name)}")
+        if diffs:
+            raise PolicyMismatchError(f"{type(self).__name__} was built for scenario {mine.id!r} and cannot act in "
+                                      f"{where} ({scenario.id!r}): " + "; ".join(diffs)
+                                      + ". Build the policy for the scenario it is used on.")
+
+    @abc.abstractmethod
+    def _act(self, states: np.ndarray) -> PolicyStep:
+        """Every signal for validated states ``(B, state_dim)``."""
+
+    def _saturate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Commands clipped to ±u_max (the actuator limit) and which vehicles hit it."""
+        lim = self.scenario.u_max
+        return np.clip(u, -lim, lim), (np.abs(u) > lim).any(axis=-1)
+
+
+class FunctionPolicy(Policy):
+    """A plain function ``states (B, state_dim) -> accelerations (B, N, m)`` as a :class:`Policy`.
+
+    The function's output must have shape ``(B, N, m)`` (or ``(N, m)`` for one state); it is
+    never reshaped. ``reset`` is forwarded if the function's object has one.
+    """
+
+    description = "a user function of the global state"
+
+    def __init__(self, scenario: Scenario, fn) -> None:
+        super().__init__(scenario)
+        if not callable(fn):
+            raise TypeError(f"policy must be a Policy or a callable, got {type(fn).__name__}")
+        self.fn = fn
+        self.name = getattr(fn, "__name__", type(fn).__name__)
+
+    def reset(self) -> None:
+        if callable(getattr(self.fn, "reset", None)):
+            self.fn.reset()
+
+    def _act(self, states):
+        B, N, m = states.shape[0], self.layout.n, self.layout.m
+        raw = self.fn(states)
+        try:
+            u = np.asarray(raw, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(f"the policy function must return an array of real numbers, got "
+                            f"{type(raw).__name__}") from None
+        if u.shape == (N, m) and B == 1:
+            u = u[None]
+        if u.shape != (B, N, m):
+            raise ShapeError(f"the policy function must return accelerations of shape {(B, N, m)} "
+                             f"(B states, N vehicles, m axes), got {u.shape}")
+        none = np.zeros((B, N), bool)
+        return PolicyStep(u=u, u_nominal=u, safety_active=none,
+                          saturated=np.abs(u).max(axis=-1) >= self.scenario.u_max)
+
+
+def as_policy(policy, scenario: Scenario, where: str = "this scenario") -> Policy:
+    """``policy`` itself if it is a :class:`Policy` fit for ``scenario``, else a callable wrapped."""
+    if isinstance(policy, Policy):
+        policy.check_scenario(scenario, where)
+        return policy
+    return FunctionPolicy(scenario, policy)
+

@@ -1,0 +1,104 @@
+"""The options every environment front end takes, and the reference controller they name."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import positive
+from ..control.nash_nsb import AVOID_MODES, NashNSBBCPolicy
+from ..control.policy import Policy
+from ..control.registry import make_policy
+from ..errors import InvalidArgumentError, reject_unknown
+
+
+@dataclass(frozen=True)
+class EnvOptions:
+    """Options shared by the PettingZoo, Gymnasium and vector environments.
+
+    Parameters
+    ----------
+    terminate_on_collision : bool
+        End the episode (terminated) when a vehicle touches an obstacle or another vehicle.
+    collision_penalty : float
+        Subtracted from a vehicle's reward for every step it ends in contact.
+    k_obstacles : int
+        Obstacle slots in each local observation.
+    sensing_range : float
+        Largest surface distance [m] at which a vehicle sees an obstacle.
+    reference_info : bool
+        Put the reference controller's action in the infos (costs one controller call per
+        step; turn off for speed when nothing reads it).
+    reference : Policy, str or None
+        The reference controller of the infos and of residual mode: a :class:`Policy` built
+        for the scenario (the environment then owns its memory: give each environment its
+        own), a policy spec of the registry (``"nash-cbf"``), or None for the scenario's
+        ``reference_policy``.
+    reference_avoid : {"all", "leader", "none"} or None
+        Shorthand for ``reference=NashNSBBCPolicy(scenario, avoid=...)``; not with ``reference``.
+    max_episode_steps : int or None
+        Truncation length; the scenario's by default.
+    """
+
+    terminate_on_collision: bool = False
+    collision_penalty: float = 1.0
+    k_obstacles: int = 3
+    sensing_range: float = 5.0
+    reference_info: bool = True
+    reference: Policy | str | None = None
+    reference_avoid: str | None = None
+    max_episode_steps: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("terminate_on_collision", "reference_info"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        positive("collision_penalty", self.collision_penalty, allow_zero=True)
+        if self.reference_avoid is not None and self.reference_avoid not in AVOID_MODES:
+            raise InvalidArgumentError(f"reference_avoid must be one of {AVOID_MODES} or None, "
+                                       f"got {self.reference_avoid!r}")
+        if self.reference is not None and not isinstance(self.reference, (Policy, str)):
+            raise TypeError(f"reference must be a formation_env.Policy, a policy spec (str) or None, "
+                            f"got {type(self.reference).__name__}")
+        if self.reference is not None and self.reference_avoid is not None:
+            raise InvalidArgumentError("give reference or reference_avoid, not both")
+
+
+def make_options(options: dict) -> EnvOptions:
+    """:class:`EnvOptions` from keyword arguments; unknown ones are refused by name."""
+    reject_unknown("environment option", options, [f.name for f in dataclasses.fields(EnvOptions)])
+    return EnvOptions(**options)
+
+
+def build_reference(scenario, options: EnvOptions) -> Policy:
+    """The reference controller ``options`` name for ``scenario`` (see :class:`EnvOptions`)."""
+    ref = options.reference
+    if isinstance(ref, Policy):
+        ref.check_scenario(scenario, "this environment")
+        return ref
+    if isinstance(ref, str):
+        return make_policy(ref, scenario)
+    if options.reference_avoid is not None:
+        return NashNSBBCPolicy(scenario, avoid=options.reference_avoid)
+    return make_policy(scenario.reference_policy, scenario)
+
+
+def check_reset_options(options, *, warn: bool = False) -> None:
+    """``reset(options=...)``: no option is defined, so anything but None or {} is refused.
+
+    With ``warn`` (the PettingZoo env, whose own API test resets with ``{"options": 1}`` and
+    requires it to be accepted) unknown keys give a warning instead of an error.
+    """
+    if options is None:
+        return
+    if not isinstance(options, dict):
+        raise TypeError(f"reset options must be a dict or None, got {type(options).__name__}")
+    if options:
+        msg = (f"reset() takes no options, got {sorted(options)}; set environment options when the "
+               "environment is made (formation_env.EnvOptions)")
+        if not warn:
+            raise InvalidArgumentError(msg)
+        warnings.warn(msg + "; they are ignored", UserWarning, stacklevel=3)

@@ -1,0 +1,110 @@
+"""The core's speed-specialised kernels, each next to the plain version it must equal.
+
+The batched core picks a formulation by batch size where the fastest one differs (a product
+with a small ±1/0 matrix beats gathers for few rows, and the other way round; a (B, N, N)
+distance array is cheap for small batches and a memory hog for large ones). Every choice is
+made here, behind one function, and ``tests/test_fastpaths.py`` checks each function against
+its ``*_plain`` twin over the batch sizes where the choice switches: the rest of the core
+reads as plain array code.
+
+Shapes: B rows, N vehicles, m axes; a formation graph of q edges.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: batches up to this many rows take the edge differences as one product with a ±1/0 matrix
+EDGE_PRODUCT_MAX_ROWS = 64
+#: the vehicle distances come with the geometry (a (B, N, N - 1) array) up to this many vehicles in a batch
+PAIRWISE_MAX_VEHICLES = 512
+
+
+class EdgeRows:
+    """Per-player running cost ``e^T G_i e`` of a formation graph, without forming G_i.
+
+    ``e^T G_i e`` is the sum over the edges k incident to i of ``lambda_k |e_head - e_tail|^2``,
+    plus ``g |e_leader|^2`` for the leader. Rows of "edge" errors: the q edges, a zero row q
+    (padding) and the leader's own error q + 1; each player gathers its incident rows,
+    padded with row q, and its tracking row last (row q if it is not the leader).
+
+    Parameters
+    ----------
+    edges : sequence of (tail, head); running_weights : (q,); leader : int; leader_weight : float
+    n_vehicles : int
+    """
+
+    def __init__(self, edges, running_weights, leader: int, leader_weight: float, n_vehicles: int) -> None:
+        N, q = n_vehicles, len(edges)
+        inc = [[k for k, e in enumerate(edges) if i in e] for i in range(N)]
+        deg = max((len(x) for x in inc), default=0)
+        self.incident = np.array([x + [q] * (deg - len(x)) + [q + 1 if i == leader else q]
+                                  for i, x in enumerate(inc)], dtype=int)            # (N, deg + 1)
+        self.lam = np.array(list(running_weights) + [0.0, leader_weight])             # (q + 2,)
+        incidence = np.zeros((N, q))
+        for k, (tail, head) in enumerate(edges):
+            incidence[tail, k], incidence[head, k] = -1.0, 1.0
+        self.rows_T = np.vstack([incidence.T, np.zeros((1, N)), np.eye(N)[leader]])   # (q + 2, N), ±1/0
+        self.tails = np.array([e[0] for e in edges] + [0, leader], dtype=int)
+        self.heads = np.array([e[1] for e in edges] + [0, leader], dtype=int)
+        self.leader = leader
+
+    def costs(self, err: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(formation (B, N), tracking (B, N))`` of errors ``err`` (B, N, 2m)."""
+        if err.shape[0] <= EDGE_PRODUCT_MAX_ROWS:
+            dq = self.rows_T @ err                                                   # exact: ±1/0 entries
+        else:
+            dq = np.take(err, self.heads, axis=1) - np.take(err, self.tails, axis=1)
+            dq[:, -1] = err[:, self.leader]
+        per = (np.add.reduce(dq * dq, axis=2) * self.lam).take(self.incident, axis=1)  # (B, N, deg + 1)
+        return ordered_sum(per[:, :, :-1]), per[:, :, -1]
+
+    def costs_plain(self, err: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`costs` written out edge by edge (the reference the tests compare with)."""
+        B, N = err.shape[:2]
+        formation = np.zeros((B, N))
+        q = len(self.lam) - 2
+        for k in range(q):
+            d = err[:, self.heads[k]] - err[:, self.tails[k]]
+            c = self.lam[k] * np.sum(d * d, axis=-1)
+            formation[:, self.tails[k]] += c
+            formation[:, self.heads[k]] += c
+        tracking = np.zeros((B, N))
+        tracking[:, self.leader] = self.lam[-1] * np.sum(err[:, self.leader] ** 2, axis=-1)
+        return formation, tracking
+
+
+def ordered_sum(x: np.ndarray) -> np.ndarray:
+    """Sum over the last axis in index order, whatever the batch size.
+
+    numpy sums axes shorter than 8 in order and longer ones pairwise; slice by slice keeps
+    one order, so a row's result does not depend on how many rows are in the batch.
+    """
+    if x.shape[-1] < 8:
+        return np.add.reduce(x, axis=-1)
+    out = np.zeros(x.shape[:-1])
+    for j in range(x.shape[-1]):
+        out += x[..., j]
+    return out
+
+
+def nearest_vehicle_distance(p: np.ndarray) -> np.ndarray:
+    """Centre distance of every vehicle to its nearest other vehicle, (B, N), for large batches.
+
+    One vehicle at a time keeps the temporaries at (B, N) instead of (B, N, N).
+    """
+    B, N, m = p.shape
+    x = [p[:, :, a] for a in range(m)]
+    best = np.full((B, N), np.inf)
+    for j in range(N):
+        d2 = sum((x[a] - x[a][:, j:j + 1]) ** 2 for a in range(m))
+        d2[:, j] = np.inf
+        np.minimum(best, d2, out=best)
+    return np.sqrt(best)
+
+
+def nearest_vehicle_distance_plain(p: np.ndarray) -> np.ndarray:
+    """:func:`nearest_vehicle_distance` by one (B, N, N) broadcast."""
+    d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)
+    d[:, np.arange(p.shape[1]), np.arange(p.shape[1])] = np.inf
+    return d.min(axis=2)

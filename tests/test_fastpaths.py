@@ -1,0 +1,66 @@
+"""Each fast path of the core against its plain version, on both sides of every switch."""
+
+import numpy as np
+import pytest
+
+import formation_env as fe
+from formation_env.sim import fastpaths
+from formation_env.sim.core import BatchCore
+
+
+@pytest.mark.parametrize("B", [1, 7, fastpaths.EDGE_PRODUCT_MAX_ROWS, fastpaths.EDGE_PRODUCT_MAX_ROWS + 1, 300])
+@pytest.mark.parametrize("formation", [fe.triangle(4, 1.0), fe.line(3, 1.0), fe.grid(3, 4, 1.0)],
+                         ids=["triangle", "line", "grid"])
+def test_edge_costs_equal_the_edge_by_edge_sum(B, formation):
+    f = formation
+    rows = fastpaths.EdgeRows(f.edges, f.running_weights, f.leader, 5.0, f.n_vehicles)
+    err = np.random.default_rng(B).normal(size=(B, f.n_vehicles, 2 * f.dim))
+    fast, plain = rows.costs(err), rows.costs_plain(err)
+    for a, b in zip(fast, plain, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    # a row's costs do not depend on the batch it is in (the fast path's order of additions)
+    single = rows.costs(err[:1])
+    np.testing.assert_array_equal(single[0], fast[0][:1])
+
+
+def test_ordered_sum_is_the_sum_in_index_order():
+    x = np.random.default_rng(0).normal(size=(5, 3, 11))
+    want = np.zeros((5, 3))
+    for j in range(11):
+        want += x[..., j]
+    np.testing.assert_array_equal(fastpaths.ordered_sum(x), want)
+    np.testing.assert_array_equal(fastpaths.ordered_sum(x[..., :4]), x[..., :4].sum(axis=-1))
+
+
+@pytest.mark.parametrize("m", [2, 3])
+def test_nearest_vehicle_distance_equals_the_broadcast(m):
+    p = np.random.default_rng(m).normal(size=(40, 9, m))
+    np.testing.assert_allclose(fastpaths.nearest_vehicle_distance(p), fastpaths.nearest_vehicle_distance_plain(p),
+                               rtol=1e-13)
+
+
+def test_core_clearances_agree_across_the_pairwise_switch():
+    """Small batches take the vehicle distances of the geometry, large ones the loop: the same values."""
+    sc = fe.get_scenario("Formation-TwoObstaclesInLine-v0", init_noise=0.3)
+    B_small = fastpaths.PAIRWISE_MAX_VEHICLES // 10          # B N at the limit: the geometry's distances
+    small, large = BatchCore(sc, B_small), BatchCore(sc, B_small + 1)
+    seeds = list(range(B_small))
+    small.reset(seeds=seeds)
+    large.reset(seeds=seeds + [99])
+    assert small.geometry().veh_dist is not None and large.geometry().veh_dist is None
+    np.testing.assert_allclose(small.clearances()[1], large.clearances()[1][:-1], rtol=1e-13)
+    np.testing.assert_array_equal(small.clearances()[0], large.clearances()[0][:-1])
+
+
+def test_one_row_tables_equal_the_batched_path():
+    """B = 1 reads the reference and obstacles from tables of the episode; B = 2 computes them."""
+    sc = fe.get_scenario("Formation-MovingObstacle-v0")
+    one, two = BatchCore(sc, 1), BatchCore(sc, 2)
+    one.reset(seeds=[0])
+    two.reset(seeds=[0, 0])
+    u = np.zeros((1, 10, 2))
+    for _ in range(57):
+        one.step(u)
+        two.step(np.repeat(u, 2, axis=0))
+    np.testing.assert_array_equal(one.state()[0], two.state()[0])
+    np.testing.assert_array_equal(one.surfaces()[0], two.surfaces()[0])
