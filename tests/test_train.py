@@ -220,3 +220,24 @@ def test_shared_mode_matches_supersuit_over_the_pettingzoo_env():
         # the same up to float32 rounding of the scaled actions
         np.testing.assert_allclose(o2, obs, rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(r2, rew, rtol=1e-5)
+
+
+def test_set_attr_sets_every_sub_env_or_refuses():
+    env = FormationSB3VecEnv("Formation-MovingObstacle-v0", 2, mode="shared")
+    env.set_attr("residual_scale_note", 1.0)
+    env.set_attr("residual_scale_note", 2.0, indices=range(env.num_envs))
+    assert env.get_attr("residual_scale_note", indices=[3]) == [2.0]
+    with pytest.raises(fe.InvalidArgumentError, match="every sub-env at once"):
+        env.set_attr("residual_scale_note", 3.0, indices=[0, 1])
+    assert env.residual_scale_note == 2.0
+
+
+def test_residual_mode_wraps_any_reference():
+    pytest.importorskip("qpsolvers")
+    env = FormationSB3VecEnv("Formation-MovingObstacle-v0", 1, mode="residual", reference="nash-cbf")
+    assert env.reference.name == "nash-cbf" and env.reference_avoid is None
+    env.reset()
+    state = env.states()
+    env.step(np.zeros((1, 20), np.float32))                   # a zero residual applies the CBF command
+    want = fe.make_policy("nash-cbf", env.scenario)(state)
+    np.testing.assert_allclose(env.step_infos["applied_action"], want, atol=1e-9)

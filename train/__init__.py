@@ -5,5 +5,6 @@
   over the vehicles).
 * :mod:`train.run`: ``python -m train.run --config train/configs/<run>.json`` (PPO / SAC, BC
   warm start, progress bar, TensorBoard, evaluation on held-out seeds, checkpoints, --resume).
-* :mod:`train.policies`: a trained model as a policy of the evaluation suite (``sb3:<zip>``).
+* :mod:`train.held_out`: scoring a model on held-out seeds during training (``eval.csv``).
+* :mod:`train.policies`: a trained model as a policy of the registry (``sb3:<zip>``, an entry point).
 """

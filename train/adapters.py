@@ -6,15 +6,15 @@ Modes
     One sub-env per copy of the scenario; the action is every vehicle's acceleration,
     flattened and scaled to ``[-1, 1]`` (times ``u_max``). Reward: the team's summed reward.
     The observation is, with ``observation="local"`` (default), every vehicle's local
-    observation (:mod:`formation_env.observations`) side by side, N times its length: all
+    observation (:mod:`formation_env.envs.observations`) side by side, N times its length: all
     relative quantities, which normalise well; with ``observation="state"``, the global
-    state (:mod:`formation_env.state`) of the Gymnasium env, with absolute positions and time.
+    state (:mod:`formation_env.sim.state`) of the Gymnasium env, with absolute positions and time.
 ``residual``
     As ``joint``, but the action (times ``residual_scale`` m/s^2) is added to the reference
     controller's command; the sum is limited to ±u_max (the actuator bound).
 ``shared``
     Parameter sharing: one sub-env per vehicle of every copy (B N of them), each observing
-    its local observation (:mod:`formation_env.observations`), acting with its own
+    its local observation (:mod:`formation_env.envs.observations`), acting with its own
     acceleration (times ``u_max``) and rewarded with its own reward, as SuperSuit's
     ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` would give, but batched.
 

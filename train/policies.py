@@ -64,7 +64,7 @@ class TrainedPolicy(Policy):
         if self.model.observation_space.shape != (want,):
             raise ValueError(f"{path} was trained on observations of shape {self.model.observation_space.shape}; "
                              f"{scenario.id} gives ({want},)")
-        self.avoid = f"sb3-{self.meta['algo']}-{self.mode}"
+        self.name = f"sb3-{self.meta['algo']}-{self.mode}"
 
     def _trained_reference(self, scenario) -> Policy:
         spec = self.meta.get("reference")

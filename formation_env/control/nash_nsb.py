@@ -1,7 +1,7 @@
 """The reference controller: receding-horizon Nash formation keeping with NSB avoidance.
 
 ``u = u_ref - K (z - z_d)`` with the constant receding-horizon gain K of the formation game
-(:mod:`formation_env.game`), then the obstacle layer of :mod:`formation_env.nsb`:
+(:mod:`formation_env.control.game`), then the obstacle layer of :mod:`formation_env.control.nsb`:
 
 * ``avoid="none"``: the Nash command alone.
 * ``avoid="all"``: every vehicle runs NSB on its own command; the formation gives way

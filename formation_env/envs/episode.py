@@ -73,9 +73,11 @@ class Episodes:
         return None if preset is None else preset.safety_radius(obs_r)
 
     def state(self) -> np.ndarray:
+        """The global state of every row, (B, state_dim) float64."""
         return self.core.state()
 
     def local_observations(self) -> np.ndarray:
+        """Every vehicle's local observation, (B, N, obs_dim) float32."""
         c = self.core
         _, ov, pres = c.obstacles()
         return self.obs_layout.from_geometry(c.geometry(), c.v, ov, c.obs_radius, pres, c.surfaces())

@@ -8,7 +8,7 @@
 Action ``Box(-u_max, u_max, (N, m))``: every vehicle's acceleration, or with
 ``action_mode="residual"`` a correction added to the reference controller's command (the
 sum is then limited to ±u_max, the actuator bound). Reward: the team's summed reward of
-:mod:`formation_env.episode`.
+:mod:`formation_env.envs.episode`.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ class FormationEnv(gym.Env):
     action_mode : {"absolute", "residual"}
     render_mode : {"human", "rgb_array"} or None
     **options
-        The options of :class:`~formation_env.episode.EnvOptions`.
+        The options of :class:`~formation_env.envs.options.EnvOptions`.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}

@@ -117,7 +117,7 @@ class ObservationLayout:
         return out + ["is_leader"]
 
     def build(self, p, v, p_d, v_d, obs_p, obs_v, obs_r, obs_present) -> np.ndarray:
-        """Observations (B, N, dim) float32 from the arrays of :class:`~formation_env.core.BatchCore`.
+        """Observations (B, N, dim) float32 from the arrays of :class:`~formation_env.sim.core.BatchCore`.
 
         ``p_d`` and ``v_d`` are the slots of one reference, as the core's: ``p_d = p_ref + o``
         and one ``v_d`` for every vehicle, so that neighbour terms are differences of errors.
@@ -125,10 +125,10 @@ class ObservationLayout:
         return self.from_geometry(geometry(p, v, p_d, v_d, obs_p), v, obs_v, obs_r, obs_present)
 
     def from_geometry(self, g: Geometry, v, obs_v, obs_r, obs_present, surface=None) -> np.ndarray:
-        """:meth:`build` from a state's :class:`~formation_env.geometry.Geometry` (computed once per step).
+        """:meth:`build` from a state's :class:`~formation_env.sim.geometry.Geometry` (computed once per step).
 
         ``surface``: the vehicles' distances to the obstacles' surfaces, ``inf`` where absent,
-        (B, N, K), as :meth:`~formation_env.core.BatchCore.surfaces` gives; computed if None.
+        (B, N, K), as :meth:`~formation_env.sim.core.BatchCore.surfaces` gives; computed if None.
         """
         B, N, m2 = g.err.shape
         m, K = m2 // 2, obs_v.shape[1]

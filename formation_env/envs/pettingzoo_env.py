@@ -7,7 +7,7 @@
 
 Agents ``vehicle_0 ... vehicle_{N-1}``; ``vehicle_0`` is the leader (the formation's
 leader index). Spaces, reward and episode end: see ``docs/envs/`` and
-:mod:`formation_env.episode`, :mod:`formation_env.observations`.
+:mod:`formation_env.envs.episode`, :mod:`formation_env.envs.observations`.
 """
 
 from __future__ import annotations
@@ -52,12 +52,12 @@ class FormationParallelEnv(ParallelEnv):
 
     @property
     def observation_names(self) -> list[str]:
-        """A name for every entry of a local observation (see :mod:`formation_env.observations`)."""
+        """A name for every entry of a local observation (see :mod:`formation_env.envs.observations`)."""
         return self._ep.obs_layout.names()
 
     @property
     def state_names(self) -> list[str]:
-        """A name for every entry of :meth:`state` (see :mod:`formation_env.state`)."""
+        """A name for every entry of :meth:`state` (see :mod:`formation_env.sim.state`)."""
         return self._ep.core.layout.names()
 
     def observation_space(self, agent: str) -> spaces.Box:
@@ -152,6 +152,6 @@ def parallel_env(scenario, **kwargs) -> FormationParallelEnv:
         A registered ID (``formation_env.list_scenarios()``) or a Scenario.
     render_mode : {"human", "rgb_array"} or None
     **kwargs
-        The options of :class:`~formation_env.episode.EnvOptions`; anything else is refused.
+        The options of :class:`~formation_env.envs.options.EnvOptions`; anything else is refused.
     """
     return FormationParallelEnv(scenario, **kwargs)

@@ -33,7 +33,7 @@ class SimulationResult:
     obs_p : (S+1, K, m); obs_present : (S+1, K) bool; obs_r : (K,)
     safety_radius : (K,) or None
         The policy's safety radius of every obstacle (:meth:`Policy.safety_radius`).
-    metrics : dict of float (see :mod:`formation_env.metrics`)
+    metrics : dict of float (see :mod:`formation_env.sim.metrics`)
     player_costs : (N,) each player's accumulated game cost
         ``J_i = sum_k dt (e_k^T G_i e_k + u_i,k^T R_ii u_i,k)`` over the episode: the running
         cost of thesis eq. 14/18 that the environments' rewards are the negation of

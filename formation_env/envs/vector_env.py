@@ -3,7 +3,7 @@
 >>> envs = gym.make_vec("Formation-MovingObstacle-v0", num_envs=64,
 ...                     vectorization_mode="vector_entry_point")
 
-Not B Python env objects: one :class:`~formation_env.core.BatchCore` steps every copy.
+Not B Python env objects: one :class:`~formation_env.sim.core.BatchCore` steps every copy.
 Autoreset follows Gymnasium's default next-step mode: the step after a sub-env ends resets
 it, ignores its action and returns its first observation with reward 0 and
 ``terminated = truncated = False``. ``reset(seed=s)`` seeds sub-env i with ``s + i``, so it
@@ -33,7 +33,7 @@ class FormationVectorEnv(VectorEnv):
     render_mode : {"rgb_array", "human"} or None
         Renders sub-env 0.
     **options
-        The options of :class:`~formation_env.episode.EnvOptions`.
+        The options of :class:`~formation_env.envs.options.EnvOptions`.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}

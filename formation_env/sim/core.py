@@ -165,7 +165,7 @@ class BatchCore:
         return d
 
     def state(self) -> np.ndarray:
-        """The global state of every row, (B, state_dim) float64 (see :mod:`formation_env.state`)."""
+        """The global state of every row, (B, state_dim) float64 (see :mod:`formation_env.sim.state`)."""
         p_d, v_d, a_ref = self.desired()
         op, ov, pres = self.obstacles()
         return self.layout.pack(self.p, self.v, p_d, v_d, a_ref, op, ov, self.obs_radius, pres, self.t)

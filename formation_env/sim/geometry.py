@@ -2,7 +2,7 @@
 
 Each step needs the vehicles' errors to their slots and their distances to the obstacles in
 three places (running costs, clearances, observations); :func:`geometry` computes them once
-and :class:`~formation_env.core.BatchCore` keeps the result until the state changes.
+and :class:`~formation_env.sim.core.BatchCore` keeps the result until the state changes.
 """
 
 from __future__ import annotations

@@ -72,7 +72,7 @@ def at_time(arrays: dict[str, np.ndarray], t) -> tuple[np.ndarray, np.ndarray, n
     """Positions (..., K, m), velocities (..., K, m) and presence (..., K) at times t (...).
 
     ``arrays`` as from :func:`stack` (shared by every time), or with a leading axis matching
-    t's (one set per batch row, as :class:`~formation_env.core.BatchCore` keeps them).
+    t's (one set per batch row, as :class:`~formation_env.sim.core.BatchCore` keeps them).
     """
     t = np.asarray(t, dtype=float)
     pos = arrays["center"] + arrays["velocity"] * t[..., None, None]
