@@ -170,3 +170,13 @@ def test_safety_circles_come_from_one_rule():
     env = fe.parallel_env(sc, reference_info=False)                    # no reference running: the preset's
     np.testing.assert_array_equal(env._ep.safety_radius(r), preset.safety_radius(r))
     assert fe.simulate(sc, fe.make_policy("zero", sc)).safety_radius is None
+
+
+def test_the_old_signal_names_still_read():
+    sc = fe.get_scenario("Formation-MovingObstacle-v0")
+    res = fe.simulate(sc, fe.make_policy("nash-nsb-all", sc))
+    assert res.u_nash is res.u_nominal and res.nsb_active is res.safety_active and res.safety_active.any()
+    env = fe.parallel_env(sc)
+    env.reset(seed=0)
+    step = fe.NashNSBBCPolicy(sc).act(env.state())
+    assert step.u_nash is step.u_nominal and step.nsb_active is step.safety_active

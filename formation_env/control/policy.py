@@ -19,8 +19,22 @@ from ..sim.scenario import Scenario
 from ..sim.state import StateLayout
 
 
+class OldSignalNames:
+    """The release-0.1 names of :attr:`u_nominal` and :attr:`safety_active`, read-only."""
+
+    @property
+    def u_nash(self) -> np.ndarray:
+        """Old name of ``u_nominal``."""
+        return self.u_nominal
+
+    @property
+    def nsb_active(self) -> np.ndarray:
+        """Old name of ``safety_active``."""
+        return self.safety_active
+
+
 @dataclass(frozen=True)
-class PolicyStep:
+class PolicyStep(OldSignalNames):
     """Everything one call of a policy computes, batched (B, ...).
 
     Attributes
@@ -42,16 +56,6 @@ class PolicyStep:
     u_nominal: np.ndarray
     safety_active: np.ndarray
     saturated: np.ndarray
-
-    @property
-    def u_nash(self) -> np.ndarray:
-        """Old name of :attr:`u_nominal` (release 0.1)."""
-        return self.u_nominal
-
-    @property
-    def nsb_active(self) -> np.ndarray:
-        """Old name of :attr:`safety_active` (release 0.1)."""
-        return self.safety_active
 
 
 class Policy(abc.ABC):

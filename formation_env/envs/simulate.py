@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.policy import as_policy
+from ..control.policy import OldSignalNames, as_policy
 from ..scenarios.registry import resolve_scenario
 from ..sim.metrics import compute_metrics
 from ..sim.scenario import Scenario
@@ -21,7 +21,7 @@ from .options import EnvOptions
 
 
 @dataclass(frozen=True)
-class SimulationResult:
+class SimulationResult(OldSignalNames):
     """A recorded episode (S steps, S+1 samples).
 
     Attributes
@@ -60,16 +60,6 @@ class SimulationResult:
     player_costs: np.ndarray
     policy_seconds_per_step: float
     policy: str = ""
-
-    @property
-    def u_nash(self) -> np.ndarray:
-        """Old name of :attr:`u_nominal` (release 0.1)."""
-        return self.u_nominal
-
-    @property
-    def nsb_active(self) -> np.ndarray:
-        """Old name of :attr:`safety_active` (release 0.1)."""
-        return self.safety_active
 
 
 def simulate(scenario, policy, seed: int | None = 0) -> SimulationResult:
