@@ -37,6 +37,28 @@ def test_metrics_on_a_constructed_trajectory():
     assert m["tracking_error_rms"] == pytest.approx(0.15) and m["tracking_error_peak"] == pytest.approx(0.3)
     assert m["control_effort"] == pytest.approx(1.0)
     assert m["avoidance_share"] == pytest.approx(1 / 3) and m["saturation_share"] == 0
+    # u jumps by |(1, 0)| at t = 1 (the step from u_0 to u_1): the first second is left out, so
+    # counted only from t = 1 on
+    assert m["max_command_jump"] == pytest.approx(1.0) and m["reactivations"] == 0
+
+
+def test_command_jumps_and_reactivations_by_hand():
+    from formation_env.sim.metrics import command_jump, reactivations
+
+    t = np.arange(0, 3.01, 0.1)                                      # 31 samples, 30 steps
+    u = np.zeros((30, 2, 2))
+    u[3:, 0] = (3.0, 4.0)                                            # a jump of 5 at t = 0.3: start-up, skipped
+    u[20:, 1] = (0.0, -1.5)                                          # 1.5 at t = 2.0
+    assert command_jump(u, t) == pytest.approx(1.5)
+    assert command_jump(u, t, skip=0.0) == pytest.approx(5.0)
+    active = np.zeros((30, 2), bool)
+    active[2:5, 0] = True        # on at 0.2, off at 0.5
+    active[10:12, 0] = True      # on again at 1.0: 0.5 s after the release -> counts
+    active[25:27, 0] = True      # on at 2.5, 1.3 s after the release at 1.2 -> does not
+    active[0:3, 1] = True        # on from the start (no earlier release), off at 0.3
+    active[12:14, 1] = True      # on at 1.2, 0.9 s after -> counts
+    assert reactivations(active, t) == 2
+    assert reactivations(active, t, window=0.4) == 0
 
 
 def test_contact_events_count_entries_not_steps():

@@ -15,6 +15,12 @@ Definitions (vehicles are discs of radius ``rv``; obstacles count only while pre
 * ``control_effort``: ``sum_t sum_i |u_i|^2 dt`` [m^2/s^3].
 * ``avoidance_share``: share of steps in which the obstacle task is in charge of a vehicle;
   ``saturation_share``: share of vehicle-steps with a command at the bound.
+* ``max_command_jump``: the largest change of one vehicle's command from one step to the
+  next, ``max |u_i,k - u_i,k-1|`` [m/s^2] over the steps after the first ``JUMP_SKIP`` (1 s,
+  the start's own transient) — what behaviour cloning, residual RL and smoothness
+  comparisons are poisoned by.
+* ``reactivations``: how often a vehicle's safety layer takes charge again within
+  ``REACTIVATION_WINDOW`` (1 s) of releasing it (chattering at the activation boundary).
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ import numpy as np
 
 RECOVERY_TOL = 0.05  # [m] RMS formation error counted as "recovered"
 NEAR = 1.0  # [m] clearance below which a vehicle is "at" an obstacle
+JUMP_SKIP = 1.0  # [s] start-up time left out of max_command_jump
+REACTIVATION_WINDOW = 1.0  # [s] a re-activation this soon after a release counts
 
 
 def _entries(flag: np.ndarray) -> int:
@@ -95,7 +103,33 @@ def compute_metrics(*, t, p, u, p_ref_leader, formation, vehicle_radius, obs_p, 
     out["control_effort"] = float(np.sum(u ** 2) * dt)
     out["avoidance_share"] = float(safety_active.any(axis=1).mean()) if safety_active.size else 0.0
     out["saturation_share"] = float(saturated.mean()) if saturated.size else 0.0
+    out["max_command_jump"] = command_jump(u, t, JUMP_SKIP)
+    out["reactivations"] = reactivations(safety_active, t, REACTIVATION_WINDOW)
     return out
+
+
+def command_jump(u: np.ndarray, t: np.ndarray, skip: float = JUMP_SKIP) -> float:
+    """``max |u_i,k - u_i,k-1|`` over vehicles i and steps k with ``t_k >= skip`` (0 if none)."""
+    if u.shape[0] < 2:
+        return 0.0
+    jump = np.linalg.norm(np.diff(u, axis=0), axis=-1)              # (S-1, N): step k+1 against k
+    later = t[1:u.shape[0]] >= skip - 1e-9
+    return float(jump[later].max()) if later.any() and jump.size else 0.0
+
+
+def reactivations(active: np.ndarray, t: np.ndarray, window: float = REACTIVATION_WINDOW) -> int:
+    """Activations (False -> True of ``active`` (S, N)) within ``window`` [s] of the same vehicle's last release."""
+    count = 0
+    a = active.astype(np.int8)
+    edges = np.diff(a, axis=0)                                      # +1: takes charge at k+1, -1: releases
+    for i in range(a.shape[1]):
+        on = np.flatnonzero(edges[:, i] == 1) + 1
+        off = np.flatnonzero(edges[:, i] == -1) + 1
+        for k in on:
+            before = off[off < k]
+            if before.size and t[k] - t[before[-1]] < window - 1e-9:
+                count += 1
+    return count
 
 
 #: Display order and units for tables.
@@ -104,5 +138,5 @@ METRIC_UNITS = {
     "vehicle_collisions": "", "min_vehicle_clearance": "m", "formation_error_rms": "m",
     "formation_error_peak": "m", "formation_error_final": "m", "tracking_error_rms": "m",
     "tracking_error_peak": "m", "recovery_time": "s", "control_effort": "m²/s³",
-    "avoidance_share": "", "saturation_share": "",
+    "avoidance_share": "", "saturation_share": "", "max_command_jump": "m/s²", "reactivations": "",
 }

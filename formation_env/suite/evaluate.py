@@ -260,6 +260,8 @@ SUMMARY_COLUMNS: tuple[tuple[str, Callable], ...] = (
     ("final formation [m]", lambda g: _pm([r["formation_error_final"] for r in g])),
     ("recovery [s]", lambda g: _pm([r["recovery_time"] for r in g])),
     ("Σ J_i", lambda g: _pm([r["cost_total"] for r in g])),
+    ("max jump [m/s²]", lambda g: _pm([r["max_command_jump"] for r in g if "max_command_jump" in r])),
+    ("reactivations", lambda g: _pm([r["reactivations"] for r in g if "reactivations" in r])),
 )
 
 
