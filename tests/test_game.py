@@ -1,6 +1,7 @@
 """The formation game against closed forms, an independent dense route and its defining property."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from formation_env.control.game import (
     closed_form_solution,
     integrate_riccati,
     open_loop_equilibrium,
+    riccati_by_exact_steps,
     riccati_rhs_dense,
 )
 
@@ -54,7 +56,7 @@ def test_structured_rhs_equals_dense_rhs_and_keeps_the_row_pattern():
 def test_riccati_residual_along_the_solution():
     game = FormationGame(line(4), 4.0)
     A, _, S, G, Hf = game.axis_matrices()
-    _, _, sol = integrate_riccati(lambda H: riccati_rhs_dense(H, A, S, G), Hf, 4.0, dense_output=True)
+    sol = integrate_riccati(lambda H: riccati_rhs_dense(H, A, S, G), Hf, 4.0, dense_output=True).sol
     h = 1e-4
     for s in (0.5, 1.7, 3.2):
         H = sol.sol(s).reshape(Hf.shape)
@@ -78,7 +80,7 @@ def test_closed_form_agrees_with_riccati_integration(formation, T, tol):
 def test_axes_decouple_full_dense_problem_equals_kron_of_per_axis():
     game = FormationGame(line(3), 3.0)
     A, Bf, S, G, Hf = game.full_matrices()
-    H0_full, _, _ = integrate_riccati(lambda H: riccati_rhs_dense(H, A, S, G), Hf, 3.0)
+    H0_full = integrate_riccati(lambda H: riccati_rhs_dense(H, A, S, G), Hf, 3.0).H0
     H0_axis = game.solve().H0
     np.testing.assert_allclose(H0_full, np.stack([np.kron(h, np.eye(2)) for h in H0_axis]), atol=1e-9)
     # and the gain is R_ii^-1 B_i^T H_i(0), stacked
@@ -125,12 +127,63 @@ def test_finite_escape_is_refused_and_matches_singular_F():
     # scalar game with an indefinite weight: H(t) = -tan(T - t) escapes at T - t = pi/2
     A, S, G, Hf = np.zeros((1, 1)), np.ones((1, 1, 1)), -np.ones((1, 1, 1)), np.zeros((1, 1, 1))
     rhs = lambda H: riccati_rhs_dense(H, A, S, G)  # noqa: E731
-    H0, _, _ = integrate_riccati(rhs, Hf, 1.0)
+    H0 = integrate_riccati(rhs, Hf, 1.0).H0
     assert H0[0, 0, 0] == pytest.approx(-math.tan(1.0), rel=1e-8)
     _, F = closed_form_solution(A, S, G, Hf, 1.0)
     assert F[0, 0] == pytest.approx(math.cos(1.0))  # F(T) = cos T: singular at pi/2
     with pytest.raises(NoEquilibriumError, match="escapes in finite time"):
         integrate_riccati(rhs, Hf, 2.0)
+    # the exact-step (stiff) route: the same value, the same refusal
+    H0_steps, _ = riccati_by_exact_steps(A, S, G, Hf, 1.0)
+    assert H0_steps[0, 0, 0] == pytest.approx(-math.tan(1.0), rel=1e-10)
+    with pytest.raises(NoEquilibriumError, match="escapes in finite time"):
+        riccati_by_exact_steps(A, S, G, Hf, 2.0)
+
+
+def _timed_solve(formation, T, **kw):
+    t0 = time.perf_counter()
+    sol = FormationGame(formation, T, **kw).solve(use_cache=False)
+    return sol, time.perf_counter() - t0
+
+
+def test_long_horizons_settle_and_equal_the_converged_gain():
+    short = FormationGame(triangle(4), 40.0).solve()
+    for T in (1e3, 1e4):
+        sol, seconds = _timed_solve(triangle(4), T)
+        assert seconds < 10.0 and sol.settled_at is not None and sol.settled_at < 100.0
+        np.testing.assert_allclose(sol.gain_axis, short.gain_axis, atol=1e-6)
+        assert sol.cond_F == math.inf                     # F(T) overflows: reported, not used
+    # a lone vehicle over 10^4 s is the infinite-horizon LQR: scipy's algebraic Riccati solution
+    A, B = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]])
+    for r in (1.0, 1e-6):
+        P = scipy.linalg.solve_continuous_are(A, B, 5.0 * np.eye(2), r * np.eye(1))
+        sol, seconds = _timed_solve(lone_vehicle(), 1e4, control_weight=r)
+        assert seconds < 10.0
+        np.testing.assert_allclose(sol.gain_axis[0], (B.T @ P)[0] / r, rtol=1e-6)
+
+
+@pytest.mark.parametrize("kw", [dict(control_weight=1e-6), dict(control_weight=1e-3), dict(leader_weight=1e6),
+                                dict(leader_weight=1e6, leader_terminal_weight=1e6), "edges"],
+                         ids=["r=1e-6", "r=1e-3", "g=1e6", "g=h=1e6", "edge weights 1e6"])
+def test_stiff_games_solve_within_ten_seconds(kw):
+    f = triangle(4)
+    if kw == "edges":
+        f, kw = Formation(f.offsets, f.edges, running_weights=[1e6] * len(f.edges),
+                          terminal_weights=[1e6] * len(f.edges)), {}
+    sol, seconds = _timed_solve(f, 10.0, **kw)
+    assert seconds < 10.0 and np.all(np.isfinite(sol.gain_axis))
+    game = FormationGame(f, 10.0, **kw)
+    assert game.stability(0.01)["continuous_stable"]
+
+
+@pytest.mark.parametrize("kw", [dict(control_weight=1e-4), dict(leader_weight=1e6, leader_terminal_weight=1e6)])
+def test_exact_steps_equal_the_ode_route_on_a_small_stiff_game(kw):
+    """Second route for the stiff solver: the exact-step propagator against DOP853 run to the end."""
+    game = FormationGame(line(3), 5.0, **kw)
+    A, _, S, G, Hf = game.axis_matrices()
+    ode = integrate_riccati(lambda H: riccati_rhs_dense(H, A, S, G), Hf, 5.0, max_evals=10**7).H0
+    steps, _ = riccati_by_exact_steps(A, S, G, Hf, 5.0)
+    np.testing.assert_allclose(steps, ode, rtol=1e-7, atol=1e-9 * np.abs(ode).max())
 
 
 # ------------------------------------------------------------------ Nash property

@@ -28,7 +28,9 @@ is badly conditioned and serves only as a cross-check on short horizons.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.integrate
@@ -41,6 +43,15 @@ from ..sim.formation import Formation
 
 #: |H| above this (relative to |H_f|) is taken as a finite escape of the Riccati solution.
 ESCAPE_FACTOR = 1e8
+#: max|dH/ds| below this times max|H|: the Riccati solution has settled (see integrate_riccati)
+STEADY_TOL = 1e-10
+#: right-hand sides one integration method may take before the next is tried (a guard against hangs)
+MAX_EVALS = 400_000
+#: right-hand sides the explicit route of FormationGame may take before the exact-step route
+#: takes over (the thesis's game needs about 500)
+EXPLICIT_EVALS = 30_000
+#: exact steps span this many time constants of the fastest Hamiltonian mode (cond F <= e^(2 x this))
+EXACT_STEP_REACH = 3.0
 
 
 # ----------------------------------------------------------------- generic LQ game routes
@@ -50,55 +61,170 @@ def riccati_rhs_dense(H: np.ndarray, A: np.ndarray, S: np.ndarray, G: np.ndarray
     return -H @ A - A.T @ H - G + H @ P
 
 
+class _BudgetExceeded(Exception):
+    """An explicit integration needed more right-hand sides than its budget (a stiff problem)."""
+
+
+class RiccatiSolution:
+    """What :func:`integrate_riccati` returns: ``H(0)``, where it settled, and the integrator's result."""
+
+    def __init__(self, H0: np.ndarray, settled_at: float | None, sol) -> None:
+        #: ``H_i(0)``, (N, n, n) or the compressed stack the right-hand side works on
+        self.H0 = H0
+        #: reversed time s = T - t at which dH/ds fell below the steady tolerance (None: it did not)
+        self.settled_at = settled_at
+        #: scipy's OdeResult over s in [0, settled_at or T] (dense in s if asked for)
+        self.sol = sol
+
+
 def integrate_riccati(rhs, Hf: np.ndarray, T: float, *, rtol: float = 1e-10, atol: float = 1e-10,
-                      dense_output: bool = False, extra0: np.ndarray | None = None):
+                      dense_output: bool = False, steady_tol: float = STEADY_TOL,
+                      max_evals: int = MAX_EVALS, stiff_fallback: bool = True) -> RiccatiSolution:
     """Integrate ``dH/dt = rhs(H)`` backwards from ``H(T) = Hf`` to ``t = 0``.
 
-    Integrates in reversed time ``s = T - t``. ``extra0`` (optional, shape (n, n)) is the
-    initial value of ``E`` with ``dE/ds = -(A_cl) E`` supplied by ``rhs`` returning a pair;
-    used to obtain ``F(T) = E(T)`` along the way.
-
-    Returns
-    -------
-    H0 : ndarray (N, n, n)
-    E : ndarray (n, n) or None
-    sol : scipy OdeResult (dense in s if ``dense_output``)
+    Integrates in reversed time ``s = T - t`` with DOP853 and, if that needs more than
+    ``max_evals`` right-hand sides (a stiff problem), again with the implicit Radau method
+    (with ``stiff_fallback=False``, raises ``_BudgetExceeded`` instead).
+    The equations are autonomous, so once ``max|dH/ds| <= steady_tol * max|H|`` the solution
+    has settled and stays there: integration stops and ``H(0)`` is the settled value (what a
+    long horizon's receding-horizon gain converges to). Only ``H`` is integrated: a companion
+    such as F(T) grows like ``e^{|lambda| s}`` and overflows on long horizons.
 
     Raises
     ------
     NoEquilibriumError
-        If the solution escapes (|H| grows past ``ESCAPE_FACTOR`` times its terminal size)
-        or the integrator cannot proceed: the equilibrium does not exist on [0, T].
+        If the solution escapes (|H| grows past ``ESCAPE_FACTOR`` times its terminal size):
+        the equilibrium does not exist on [0, T].
+    RuntimeError
+        If neither method finishes within its budget (never seen; a guard against hangs).
     """
-    shape = Hf.shape
-    size_h = Hf.size
-    limit = ESCAPE_FACTOR * (1.0 + np.abs(Hf).max())
+    shape, limit = Hf.shape, ESCAPE_FACTOR * (1.0 + np.abs(Hf).max())
+    calls = [0]
 
-    def f(_s, y):
-        H = y[:size_h].reshape(shape)
-        if extra0 is None:
-            return -rhs(H).ravel()
-        dH, dE = rhs(H, y[size_h:].reshape(extra0.shape))
-        return np.concatenate([-dH.ravel(), dE.ravel()])
+    def f(_s, y, budget):
+        calls[0] += 1
+        if calls[0] > budget:
+            raise _BudgetExceeded
+        return -rhs(y.reshape(shape)).ravel()
 
-    def escape(_s, y):
-        return limit - np.abs(y[:size_h]).max()
+    def escape(_s, y, _budget):
+        m = np.abs(y).max()
+        return limit - m if np.isfinite(m) else -1.0
+
+    def settled(s, y, _budget):
+        if s <= 0.0:
+            return 1.0
+        d = np.abs(rhs(y.reshape(shape))).max()
+        return d - steady_tol * max(np.abs(y).max(), 1e-300) if np.isfinite(d) else 1.0
 
     escape.terminal = True
-    y0 = Hf.ravel() if extra0 is None else np.concatenate([Hf.ravel(), extra0.ravel()])
-    sol = scipy.integrate.solve_ivp(f, (0.0, T), y0, method="DOP853", rtol=rtol, atol=atol,
-                                    events=escape, dense_output=dense_output)
-    if sol.status != 0 or sol.t[-1] < T:
+    settled.terminal, settled.direction = True, -1
+    last = None
+    methods = ("DOP853", "Radau") if stiff_fallback else ("DOP853",)
+    for method in methods:
+        calls[0] = 0
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                sol = scipy.integrate.solve_ivp(f, (0.0, T), Hf.ravel(), method=method, rtol=rtol, atol=atol,
+                                                events=(escape, settled), dense_output=dense_output,
+                                                args=(max_evals,))
+        except _BudgetExceeded:
+            if not stiff_fallback:
+                raise
+            last = method
+            continue
+        break
+    else:
+        raise RuntimeError(f"the Riccati integration did not finish within {max_evals} right-hand sides with "
+                           f"{last} (nor with DOP853 before it); the game's weights are too far apart")
+    if sol.t_events[0].size or not np.all(np.isfinite(sol.y[:, -1])) or sol.status == -1:
         t_escape = T - sol.t[-1]
         raise NoEquilibriumError(
             f"the coupled Riccati solution escapes in finite time at t = {t_escape:.4g} s "
             f"inside the horizon [0, {T:g}] s: the open-loop Nash equilibrium does not "
             f"exist for this horizon; choose a shorter horizon"
         )
-    y = sol.y[:, -1]
-    H0 = y[:size_h].reshape(shape)
-    E = None if extra0 is None else y[size_h:].reshape(extra0.shape)
-    return H0, E, sol
+    settled_at = float(sol.t_events[1][0]) if sol.t_events[1].size else None
+    return RiccatiSolution(sol.y[:, -1].reshape(shape), settled_at, sol)
+
+
+def closed_form_condition(A, S, G, Hf, T: float, final_a_cl: np.ndarray) -> float:
+    """cond(F(T)) of the closed form, ``F(T) = [I 0 ... 0] e^{-MT} [I; H_f]``, or inf where it overflows."""
+    if float(np.abs(np.linalg.eigvals(final_a_cl).real).max()) * T > 300.0:
+        return math.inf
+    n = A.shape[0]
+    with np.errstate(over="ignore", invalid="ignore"):
+        Phi = scipy.linalg.expm(-hamiltonian(A, S, G) * T)
+        F = Phi[:n] @ np.vstack([np.eye(n)] + list(Hf))
+        c = float(np.linalg.cond(F)) if np.all(np.isfinite(F)) else math.inf
+    return c if math.isfinite(c) else math.inf
+
+
+def transition_condition(a_cl, T: float, settled_at: float | None, final_a_cl: np.ndarray) -> float:
+    """cond(F(T)) with ``dF/ds = -A_cl(s) F``, ``F(0) = I`` (the closed form's matrix), or inf.
+
+    ``a_cl(s)`` gives the closed-loop matrix along reversed time up to ``settled_at`` (None:
+    not known, e.g. after the exact-step route), after which it is the constant
+    ``final_a_cl`` (its value at t = 0). F grows like ``e^{|Re lambda| T}`` for the fastest
+    closed-loop mode: where that overflows, the condition number is reported as inf without
+    computing F (it is then meaningless anyway, and the Riccati route does not need it).
+    """
+    growth = float(np.abs(np.linalg.eigvals(final_a_cl).real).max()) * T
+    if a_cl is None or growth > 300.0:
+        return math.inf
+    n = final_a_cl.shape[0]
+    s_end = T if settled_at is None else min(settled_at, T)
+    with np.errstate(over="ignore", invalid="ignore"):
+        sol = scipy.integrate.solve_ivp(lambda s, y: -(a_cl(s) @ y.reshape(n, n)).ravel(), (0.0, s_end),
+                                        np.eye(n).ravel(), method="DOP853", rtol=1e-10, atol=1e-12)
+        F = sol.y[:, -1].reshape(n, n)
+        if T > s_end:
+            F = scipy.linalg.expm(-final_a_cl * (T - s_end)) @ F
+        c = float(np.linalg.cond(F)) if np.all(np.isfinite(F)) else math.inf
+    return c if math.isfinite(c) else math.inf
+
+
+def riccati_by_exact_steps(A, S, G, Hf, T: float, *, steady_tol: float = STEADY_TOL,
+                           time_budget: float = 10.0) -> tuple[np.ndarray, float | None]:
+    """``H_i(0)`` by exact steps of the linear Hamiltonian flow: the stiff route.
+
+    Over a step h the Riccati solution maps exactly as ``[F; W] = e^{-M h} [I; H(s)]``,
+    ``H_i(s + h) = W_i F^{-1}`` (the closed form of Sec. 6.1 over one step), so a stiff
+    problem costs no accuracy. With ``h = EXACT_STEP_REACH / max|eig M|`` every F is well conditioned;
+    ``det F`` starts at 1 within a step, so a sign change marks a finite escape inside it.
+
+    Returns ``(H0, settled_at)``; raises :class:`NoEquilibriumError` on an escape and
+    ``RuntimeError`` past ``time_budget`` seconds.
+    """
+    import time
+
+    N, n, _ = S.shape
+    M = hamiltonian(A, S, G)
+    h = min(T, EXACT_STEP_REACH / max(np.abs(np.linalg.eigvals(M)).max(), 1e-12))
+    steps = int(math.ceil(T / h))
+    h = T / steps
+    Phi = scipy.linalg.expm(-M * h)
+    H = Hf.copy()
+    limit = ESCAPE_FACTOR * (1.0 + np.abs(Hf).max())
+    start = time.perf_counter()
+    for k in range(steps):
+        Y = Phi @ np.vstack([np.eye(n)] + list(H))
+        F = Y[:n]
+        sign, _ = np.linalg.slogdet(F)
+        new = np.linalg.solve(F.T, Y[n:].reshape(N, n, n).transpose(0, 2, 1)).transpose(0, 2, 1)
+        if sign <= 0 or not np.all(np.isfinite(new)) or np.abs(new).max() > limit:
+            raise NoEquilibriumError(
+                f"the coupled Riccati solution escapes in finite time at t = {T - (k + 1) * h:.4g} s "
+                f"inside the horizon [0, {T:g}] s: the open-loop Nash equilibrium does not exist for "
+                f"this horizon; choose a shorter horizon")
+        moved = np.abs(new - H).max() / h
+        H = new
+        if moved <= steady_tol * np.abs(H).max():
+            return H, (k + 1) * h
+        if time.perf_counter() - start > time_budget:
+            raise RuntimeError(f"the exact-step Riccati route took over {time_budget:g} s ({k + 1} of {steps} "
+                               f"steps of {h:.3g} s): the game's time scales are too far apart for this horizon")
+    return H, None
 
 
 def hamiltonian(A: np.ndarray, S: np.ndarray, G: np.ndarray) -> np.ndarray:
@@ -154,13 +280,22 @@ class GameSolution:
         ``H_i(0)`` of every player on the per-axis state; the full matrix is ``H0[i] (x) I_m``.
     gain_axis : ndarray (N, 2N)
         Per-axis gain: ``u_i[a] = -gain_axis[i] @ e[axis a]``.
+    settled_at : float or None
+        Reversed time ``T - t`` [s] by which the Riccati solution had settled (the
+        integration stopped there); None if it was still moving at t = 0.
     cond_F : float
-        Condition number of ``F(T)`` (large for long horizons; not a reason to refuse).
+        Condition number of ``F(T)`` (large for long horizons, inf where F overflows; not a
+        reason to refuse: the Riccati route does not use F). Computed when first read.
     """
 
     H0: np.ndarray
     gain_axis: np.ndarray
-    cond_F: float
+    settled_at: float | None = None
+    _cond: Callable[[], float] | None = field(default=None, repr=False, compare=False)
+
+    @functools.cached_property
+    def cond_F(self) -> float:
+        return math.nan if self._cond is None else self._cond()
 
 
 class FormationGame:
@@ -279,15 +414,14 @@ class FormationGame:
     def _G_compressed(self) -> np.ndarray:
         return self.compress(self._axis[3])
 
-    def riccati_rhs(self, Hc: np.ndarray, E: np.ndarray | None = None):
+    def riccati_rhs(self, Hc: np.ndarray) -> np.ndarray:
         """Structured eq. 22 on the compressed per-axis stacks of :meth:`compress`.
 
         ``H A`` moves position columns to velocity columns, ``A^T H`` position rows to
         velocity rows (rows come in [position, velocity] pairs), and ``sum_j S_j H_j`` only
         gathers the own velocity row of each ``H_j``: with R rows kept per player a
         right-hand side costs ``N * R * N * 2N`` multiply-adds (``3 N (2N)^3`` for the dense
-        products of :func:`riccati_rhs_dense`). With ``E`` given, also returns ``dE/ds`` of
-        the transition matrix whose value at s = T is F(T).
+        products of :func:`riccati_rhs_dense`).
         """
         _, own = self._rows
         rinv = 1.0 / np.array(self.control_weight)
@@ -297,14 +431,7 @@ class FormationGame:
         AtH[:, 1::2, :] = Hc[:, 0::2, :]
         Pv = Hc[np.arange(Hc.shape[0]), own, :] * rinv[:, None]  # (N, n): non-zero rows of P
         dH = -HA - AtH - self._G_compressed + Hc[:, :, 1::2] @ Pv
-        if E is None:
-            return dH
-        # closed loop A_cl = A - P; along reversed time dE/ds = -A_cl E  ->  E(T) = F(T)
-        AE = np.zeros_like(E)
-        AE[0::2] = E[1::2]
-        PE = np.zeros_like(E)
-        PE[1::2] = Pv @ E
-        return dH, -(AE - PE)
+        return dH
 
     def solve(self, *, use_cache: bool = True) -> GameSolution:
         """Integrate the coupled Riccati equations; cached per game parameters.
@@ -324,12 +451,38 @@ class FormationGame:
                 self.control_weight)
 
     def _solve_uncached(self) -> GameSolution:
-        Hf = self._axis[4]
-        H0c, F, _ = integrate_riccati(self.riccati_rhs, self.compress(Hf), self.horizon, extra0=np.eye(Hf.shape[1]))
-        H0 = self.expand(H0c)
+        A, _, S, G, Hf = self._axis
         N = self.n_players
+        small = (N + 1) * A.shape[0] <= 1200        # F(T) by the Hamiltonian's exponential
+        try:   # the structured right-hand side, explicit: fast for every non-stiff game
+            res = integrate_riccati(self.riccati_rhs, self.compress(Hf), self.horizon, dense_output=not small,
+                                    max_evals=EXPLICIT_EVALS, stiff_fallback=False)
+            H0, settled_at = self.expand(res.H0), res.settled_at
+            shape = res.H0.shape
+
+            def a_cl(s):
+                return self._closed_loop(res.sol.sol(s).reshape(shape)) if res.sol.sol is not None else None
+        except _BudgetExceeded:   # stiff (small control weight, large weights): exact steps
+            H0, settled_at = riccati_by_exact_steps(A, S, G, Hf, self.horizon)
+            a_cl = None
         gain = H0[np.arange(N), 2 * np.arange(N) + 1, :] / np.array(self.control_weight)[:, None]
-        return GameSolution(H0=H0, gain_axis=gain, cond_F=float(np.linalg.cond(F)))
+        T = self.horizon
+
+        def cond() -> float:
+            final = self._closed_loop(self.compress(H0))
+            if small:
+                return closed_form_condition(A, S, G, Hf, T, final)
+            return transition_condition(a_cl, T, settled_at, final)   # no (N+1) 2N square matrix
+        return GameSolution(H0=H0, gain_axis=gain, settled_at=settled_at, _cond=cond)
+
+    def _closed_loop(self, Hc: np.ndarray) -> np.ndarray:
+        """``A - sum_j S_j H_j`` (per axis) of a compressed stack: the loop along which F evolves."""
+        A = self._axis[0]
+        _, own = self._rows
+        Pv = Hc[np.arange(Hc.shape[0]), own, :] / np.array(self.control_weight)[:, None]
+        P = np.zeros_like(A)
+        P[1::2] = Pv
+        return A - P
 
     def closed_form(self) -> tuple[np.ndarray, np.ndarray]:
         """``(H0, F(T))`` per axis by the closed form (cross-check; short horizons only)."""
@@ -365,6 +518,24 @@ class FormationGame:
             "spectral_radius": float(np.abs(disc).max()),
             "sampled_stable": bool(np.abs(disc).max() < 1),
         }
+
+    def largest_stable_dt(self, dt_max: float, *, iterations: int = 50) -> float:
+        """The largest sample time in (0, dt_max] below which the sampled loop is stable (bisection).
+
+        0.0 if the continuous loop itself is unstable.
+        """
+        if not self.stability(dt_max)["continuous_stable"]:
+            return 0.0
+        if self.stability(dt_max)["sampled_stable"]:
+            return float(dt_max)
+        lo, hi = 0.0, float(dt_max)
+        for _ in range(iterations):
+            mid = 0.5 * (lo + hi)
+            if np.abs(self.closed_loop_eigenvalues(mid)).max() < 1:
+                lo = mid
+            else:
+                hi = mid
+        return lo
 
     def non_neighbour_gain(self) -> dict:
         """How much of each vehicle's gain falls on vehicles that are not its neighbours.
