@@ -45,6 +45,7 @@ from .errors import (
     ShapeError,
     UnknownPolicyError,
     UnknownScenarioError,
+    UnstableSamplingError,
 )
 from .scenarios import get_scenario, list_scenarios, register
 from .sim.formation import Formation, grid, line, triangle, wedge
@@ -57,12 +58,12 @@ from .sim.state import StateLayout
 __version__ = "0.2.0.dev0"
 
 __all__ = [
-    "NASH_NSB_PRESETS", "Circle", "DisconnectedGraphError", "EnvOptions", "Episodes", "Formation",
-    "FormationEnv", "FormationEnvError", "FormationGame", "FormationParallelEnv", "FormationVectorEnv",
-    "FunctionPolicy", "GameSolution", "InvalidArgumentError", "NSBParams", "NashNSBBCPolicy", "NashNSBParams",
-    "NoEquilibriumError", "ObservationLayout", "Obstacle", "Policy", "PolicyMismatchError", "PolicyStep",
-    "RandomObstacles", "Scenario", "ShapeError", "SimulationResult", "StateLayout", "StraightLine",
-    "UnknownPolicyError", "UnknownScenarioError", "Waypoints", "compute_metrics", "describe_policy", "get_scenario",
-    "grid", "line", "list_policies", "list_scenarios", "make_policy", "parallel_env", "register",
-    "register_policy", "simulate", "triangle", "wedge",
+    "Circle", "DisconnectedGraphError", "EnvOptions", "Episodes", "Formation", "FormationEnv",
+    "FormationEnvError", "FormationGame", "FormationParallelEnv", "FormationVectorEnv", "FunctionPolicy",
+    "GameSolution", "InvalidArgumentError", "NASH_NSB_PRESETS", "NSBParams", "NashNSBBCPolicy",
+    "NashNSBParams", "NoEquilibriumError", "ObservationLayout", "Obstacle", "Policy", "PolicyMismatchError",
+    "PolicyStep", "RandomObstacles", "Scenario", "ShapeError", "SimulationResult", "StateLayout",
+    "StraightLine", "UnknownPolicyError", "UnknownScenarioError", "UnstableSamplingError", "Waypoints",
+    "compute_metrics", "describe_policy", "get_scenario", "grid", "line", "list_policies", "list_scenarios",
+    "make_policy", "parallel_env", "register", "register_policy", "simulate", "triangle", "wedge",
 ]

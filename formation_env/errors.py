@@ -69,3 +69,7 @@ class UnknownPolicyError(FormationEnvError, KeyError):
 
 class PolicyMismatchError(InvalidArgumentError):
     """A policy built for one scenario is used on a scenario with another dt, u_max or team."""
+
+
+class UnstableSamplingError(InvalidArgumentError):
+    """The controller's loop, sampled at the scenario's dt, is unstable."""

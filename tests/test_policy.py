@@ -1,5 +1,7 @@
 """The reference policy: its linear law, batching, memory and bad input."""
 
+import importlib.util
+
 import numpy as np
 import pytest
 
@@ -81,3 +83,20 @@ def test_bad_input():
         fe.NashNSBBCPolicy(sc, avoidance="all")
     with pytest.raises(TypeError, match="NSBParams"):
         fe.NashNSBBCPolicy(sc, nsb={"k_p": 1})
+
+
+@pytest.mark.parametrize("change,radius", [(dict(dt=1.0), 3.39), (dict(dt=2.0), 10.9),
+                                           (dict(control_weight=0.01), 1.91)])
+def test_an_unstable_sampled_loop_is_refused_unless_asked_for(change, radius):
+    sc = fe.get_scenario("Formation-Free-v0", **change)
+    with pytest.raises(fe.UnstableSamplingError, match=rf"spectral radius {radius}.*stable for dt below"):
+        fe.NashNSBBCPolicy(sc)
+    with pytest.raises(fe.UnstableSamplingError):
+        fe.make_policy("nash-cbf", sc) if importlib.util.find_spec("qpsolvers") else fe.make_policy("nash", sc)
+    pol = fe.NashNSBBCPolicy(sc, params=fe.NashNSBParams(allow_unstable=True))      # the opt-out, for study
+    game = pol.game
+    best = game.largest_stable_dt(sc.dt)
+    assert game.stability(0.999 * best)["sampled_stable"] and not game.stability(1.001 * best)["sampled_stable"]
+    # and it is unstable indeed: the team drifts apart or sits at the actuator bound
+    m = fe.simulate(sc, pol).metrics
+    assert m["formation_error_final"] > 1.0 or m["saturation_share"] > 0.5

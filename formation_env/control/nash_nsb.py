@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validate import positive
-from ..errors import InvalidArgumentError
+from ..errors import InvalidArgumentError, UnstableSamplingError
 from ..sim.dynamics import step as zoh_step
 from ..sim.state import batch_mask
 from .game import FormationGame
@@ -71,6 +71,10 @@ class NashNSBParams:
     saturate : bool
         Clip commands component-wise to ``±scenario.u_max`` (the actuator limit and the
         action space of the environments).
+    allow_unstable : bool
+        Build the controller even if its loop, sampled at the scenario's dt, is unstable
+        (for studying instability); otherwise that is refused with
+        :class:`~formation_env.errors.UnstableSamplingError`.
     """
 
     avoid: str = "all"
@@ -82,6 +86,7 @@ class NashNSBParams:
     vehicle_safety_distance: float = 0.5
     nsb: NSBParams = field(default_factory=NSBParams)
     saturate: bool = True
+    allow_unstable: bool = False
 
     def __post_init__(self) -> None:
         if self.avoid not in AVOID_MODES:
@@ -92,8 +97,9 @@ class NashNSBParams:
             object.__setattr__(self, name, positive(name, getattr(self, name), allow_zero=True))
         if not isinstance(self.nsb, NSBParams):
             raise TypeError(f"nsb must be an NSBParams, got {type(self.nsb).__name__}")
-        if not isinstance(self.saturate, (bool, np.bool_)):
-            raise TypeError(f"saturate must be a bool, got {self.saturate!r}")
+        for name in ("saturate", "allow_unstable"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
 
     def safety_radius(self, obs_r):
         """Safety radius ``d`` [m] of obstacles of radius ``obs_r`` in this avoidance mode.
@@ -169,7 +175,20 @@ class NashNSBBCPolicy(Policy):
                                   control_weight=scenario.control_weight)
         sol = self.game.solve()
         self._K2 = sol.gain_axis                             # (N, 2N), per axis
+        if not self.params.allow_unstable:
+            self._check_sampling(scenario.dt)
         self._mem: dict | None = None
+
+    def _check_sampling(self, dt: float) -> None:
+        st = self.game.stability(dt)
+        if not st["sampled_stable"]:
+            best = self.game.largest_stable_dt(dt)
+            loop = "stable" if st["continuous_stable"] else "unstable"
+            raise UnstableSamplingError(
+                f"the Nash formation loop sampled at dt = {dt:g} s is unstable (spectral radius "
+                f"{st['spectral_radius']:.3g} >= 1; continuous loop {loop})"
+                + (f"; it is stable for dt below {best:.4g} s" if best > 0 else "")
+                + ". Lower dt, change the weights, or pass NashNSBParams(allow_unstable=True) to study it.")
 
     def safety_radius(self, obs_r):
         """``params.safety_radius``: None when no vehicle avoids (``avoid="none"``)."""
