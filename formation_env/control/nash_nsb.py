@@ -44,11 +44,6 @@ from .registry import register_policy
 
 AVOID_MODES = ("all", "leader", "none")
 
-#: Return of the shaped reference to the nominal one in leader mode: natural frequency
-#: about 0.32 rad/s, critically damped: slow, so the back rows clear the obstacle too.
-SHAPER_GAINS = (0.1, 2 * 0.1 ** 0.5)
-
-
 @dataclass(frozen=True)
 class NashNSBParams:
     """Settings of :class:`NashNSBBCPolicy` (frozen, validated).
@@ -63,9 +58,17 @@ class NashNSBParams:
         Safety radius ``d = safety_factor * r + safety_margin`` [m] in ``avoid="all"`` mode.
     leader_safety_factor, leader_safety_margin : float
         The same for ``avoid="leader"`` (thesis: d = 3 r in Fig. 7.2, d = r in Fig. 7.5).
-    vehicle_safety_distance : float
+    vehicle_safety_distance : float or None
         In ``avoid="all"`` mode vehicles also keep this distance [m] from each other
-        (centre to centre).
+        (centre to centre); None: vehicles are not obstacles of the NSB layer (the thesis).
+    leader_return_stiffness : float
+        Leader mode (the package's resolution; the thesis does not say): once NSB releases it,
+        the shaped reference returns to the nominal one as a critically damped spring,
+        ``a = -k dp - 2 sqrt(k) dv``, with ``k`` this stiffness [1/s^2]. The default 0.1 is
+        a natural frequency of about 0.32 rad/s: slow, so the back rows clear the obstacle too.
+    broadcast_reference_acceleration : bool
+        Leader mode: feed the shaped reference's acceleration forward to every vehicle
+        (default), or only to the leader (the followers then get the nominal reference's).
     nsb : NSBParams
         Gains of the obstacle task.
     saturate : bool
@@ -83,7 +86,9 @@ class NashNSBParams:
     safety_margin: float = 0.6
     leader_safety_factor: float = 3.0
     leader_safety_margin: float = 0.0
-    vehicle_safety_distance: float = 0.5
+    vehicle_safety_distance: float | None = 0.5
+    leader_return_stiffness: float = 0.1
+    broadcast_reference_acceleration: bool = True
     nsb: NSBParams = field(default_factory=NSBParams)
     saturate: bool = True
     allow_unstable: bool = False
@@ -91,13 +96,16 @@ class NashNSBParams:
     def __post_init__(self) -> None:
         if self.avoid not in AVOID_MODES:
             raise InvalidArgumentError(f"avoid must be one of {AVOID_MODES}, got {self.avoid!r}")
-        for name in ("horizon", "safety_factor", "leader_safety_factor", "vehicle_safety_distance"):
+        for name in ("horizon", "safety_factor", "leader_safety_factor", "leader_return_stiffness"):
             object.__setattr__(self, name, positive(name, getattr(self, name)))
         for name in ("safety_margin", "leader_safety_margin"):
             object.__setattr__(self, name, positive(name, getattr(self, name), allow_zero=True))
+        if self.vehicle_safety_distance is not None:
+            object.__setattr__(self, "vehicle_safety_distance",
+                               positive("vehicle_safety_distance", self.vehicle_safety_distance))
         if not isinstance(self.nsb, NSBParams):
             raise TypeError(f"nsb must be an NSBParams, got {type(self.nsb).__name__}")
-        for name in ("saturate", "allow_unstable"):
+        for name in ("saturate", "allow_unstable", "broadcast_reference_acceleration"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
 
@@ -120,6 +128,12 @@ PRESETS: dict[str, NashNSBParams] = {
     "nash-nsb-leader-3r": NashNSBParams(avoid="leader", leader_safety_factor=3.0),  # Fig. 7.2
     "nash-nsb-leader-r": NashNSBParams(avoid="leader", leader_safety_factor=1.0),   # Fig. 7.5
     "nash": NashNSBParams(avoid="none"),                                          # no obstacle layer
+    # the thesis's law as literally as it runs: eq. 36's velocity-level task with its
+    # Lambda_o = 0.01 used as the radial acceleration, activation at the safety circle, no
+    # look-ahead, no hysteresis, no side keeping, vehicles not obstacles of one another
+    "nash-nsb-thesis": NashNSBParams(avoid="all", safety_margin=0.0, vehicle_safety_distance=None,
+                                     nsb=NSBParams(k_p=0.01, hysteresis=0.0, min_slide=0.0, lookahead=0.0,
+                                                   level="thesis")),
 }
 
 #: one-line descriptions of the presets (the evaluation reports show them)
@@ -128,6 +142,7 @@ PRESET_DESCRIPTIONS = {
     "nash-nsb-leader-3r": "reference: Nash + NSB, only the leader avoids, d = 3r (Fig. 7.2)",
     "nash-nsb-leader-r": "reference: Nash + NSB, only the leader avoids, d = r (Fig. 7.5)",
     "nash": "Nash formation command, no avoidance",
+    "nash-nsb-thesis": "the thesis's law literally: eq. 36 at velocity level, Λ_o = 0.01, no additions",
 }
 
 
@@ -207,7 +222,7 @@ class NashNSBBCPolicy(Policy):
     def _memory(self, t: np.ndarray) -> dict:
         """Memory for this call's rows: advanced, repeated or restarted by time (see module)."""
         B, N, K, m = t.shape[0], self.layout.n, self.layout.k, self.layout.m
-        K_all = K + N  # all mode: the obstacles, then the vehicles
+        K_all = K + N if self.params.vehicle_safety_distance is not None else K  # all mode: obstacles, then vehicles
         fresh = {
             "t": np.full(B, -np.inf), "dp": np.zeros((B, m)), "dv": np.zeros((B, m)),
             "da": np.zeros((B, m)), "active_in": np.zeros((B, N, K_all), bool),
@@ -251,7 +266,8 @@ class NashNSBBCPolicy(Policy):
         a_ref, e = s["a_ref"], s["e"]
         if self.avoid == "leader":
             ld = self.scenario.formation.leader
-            kp, kd = SHAPER_GAINS
+            kp = self.params.leader_return_stiffness
+            kd = 2 * kp ** 0.5                                           # critically damped
             a_nom = a_ref - kp * mem["dp"] - kd * mem["dv"]
             p_r = s["p_d"][:, ld] + mem["dp"]
             v_r = s["v_d"][:, ld] + mem["dv"]
@@ -263,12 +279,18 @@ class NashNSBBCPolicy(Policy):
             mem["ref_active_out"], mem["ref_side_out"] = act_r, side_r
             shift = np.stack([mem["dp"], mem["dv"]], axis=1)[:, None]     # (B, 1, 2, m)
             e = e - shift
-            a_ref = a_r
+            if self.params.broadcast_reference_acceleration:
+                ff = a_r[:, None, :]                     # every vehicle follows the shaped reference
+            else:                                        # only the leader gets its acceleration
+                ff = np.repeat(a_ref[:, None, :], e.shape[1], axis=1)
+                ff[:, ld] = a_r
+        else:
+            ff = a_ref[:, None, :]
         B, N, m = e.shape[0], e.shape[1], e.shape[3]
         # u_nash = a_ref - K e per axis, as a stacked product (N, 2N) @ (B, 2N, m): every row is
         # one small product of the same shape, so it comes out the same for any batch size (a
         # single (B m, 2N) @ (2N, N) product does not)
-        u_nash = a_ref[:, None, :] - np.matmul(self._K2, e.reshape(B, 2 * N, m))
+        u_nash = ff - np.matmul(self._K2, e.reshape(B, 2 * N, m))
         nsb_active = np.zeros(u_nash.shape[:2], bool)
         u = u_nash
         if self.avoid == "all":

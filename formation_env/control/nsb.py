@@ -57,6 +57,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validate import positive
+from ..errors import InvalidArgumentError
+
+LEVELS = ("acceleration", "thesis")
 
 
 @dataclass(frozen=True)
@@ -78,6 +81,12 @@ class NSBParams:
     lookahead : float or None
         Widening of the activation circle per unit closing speed [s]; ``None`` means
         ``2 / k_d``.
+    level : {"acceleration", "thesis"}
+        ``"acceleration"``: the task at acceleration level (the module docstring).
+        ``"thesis"``: the thesis's eq. 36 read literally, its velocity-level task output
+        ``J^+ k_p (d - sigma)`` used as the radial acceleration (no damping, no centripetal
+        term; ``k_d`` unused): with the thesis's ``Lambda_o = 0.01`` as ``k_p`` vehicles sink
+        deep into the safety circle (the failure the design notes describe).
     """
 
     k_p: float = 4.0
@@ -85,6 +94,7 @@ class NSBParams:
     hysteresis: float = 0.2
     min_slide: float = 0.5
     lookahead: float | None = None
+    level: str = "acceleration"
 
     def __post_init__(self) -> None:
         for name in ("k_p", "k_d"):
@@ -93,6 +103,8 @@ class NSBParams:
         positive("min_slide", self.min_slide, allow_zero=True)
         if self.lookahead is not None:
             positive("lookahead", self.lookahead, allow_zero=True)
+        if self.level not in LEVELS:
+            raise InvalidArgumentError(f"level must be one of {LEVELS}, got {self.level!r}")
 
     @property
     def lookahead_s(self) -> float:
@@ -263,7 +275,10 @@ def _nsb_rows(p, v, u_nom, obs_p, obs_v, present, d, active_prev, side_prev, par
     qd = v[:, None, :] - obs_v
     sigma_d = _dot(r_hat, qd)
     centripetal = np.maximum(_dot(qd, qd) - sigma_d ** 2, 0.0) / safe
-    required = params.k_p * (d - sigma) - params.k_d * sigma_d - centripetal  # r^T a wanted
+    if params.level == "thesis":   # eq. 36 literally: the velocity-level output as an acceleration
+        required = params.k_p * (d - sigma)
+    else:
+        required = params.k_p * (d - sigma) - params.k_d * sigma_d - centripetal  # r^T a wanted
     u_b = u_nom[:, None, :]
     radial_nom = _dot(r_hat, u_b)
     reach = d + params.lookahead_s * np.maximum(-sigma_d, 0.0)
