@@ -1,6 +1,7 @@
 """The registry, scenario validation, and the thesis's outcomes with the reference controller."""
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -20,10 +21,10 @@ def run(sid, avoid=None, seed=0, nsb=None):
 def test_registry():
     ids = BUILTIN_SCENARIOS
     assert set(REQUIRED) <= set(ids) and set(ids) <= set(fe.list_scenarios())
-    assert len(THESIS_SCENARIOS) == 12 and len(ids) == 14
+    assert len(THESIS_SCENARIOS) == 12 and len(ids) == 15
     for sid in ids:
         sc = fe.get_scenario(sid)
-        assert sc.id == sid and sid.startswith("Formation-") and sid.endswith("-v0")
+        assert sc.id == sid and re.fullmatch(r"Formation-[A-Za-z]+-v[01]", sid)
         assert sc.dt == 0.1 and sc.formation.n_vehicles == 10
         assert fe.NashNSBBCPolicy(sc).params.horizon == 10.0
 
@@ -186,3 +187,48 @@ def test_random_obstacles_start_again_when_the_first_ones_leave_no_room():
                 d = np.linalg.norm(obs[a].center + np.outer(times, obs[a].velocity)
                                    - obs[b].center - np.outer(times, obs[b].velocity), axis=1)
                 assert d.min() - obs[a].radius - obs[b].radius >= sc.random_obstacles.gap
+
+
+def test_the_thesis_preset_sinks_into_the_safety_circle():
+    """eq. 36 read literally (velocity-level output as an acceleration, Λ_o = 0.01): the design notes' failure."""
+    sc = fe.get_scenario("Formation-StaticObstacle-v0")
+    for name, deepest in (("nash-nsb-thesis", 0.3), ("nash-nsb-all", None)):
+        res = fe.simulate(sc, fe.make_policy(name, sc))
+        ratio = (np.linalg.norm(res.p[:, :, None] - res.obs_p[:, None], axis=-1) / res.safety_radius).min()
+        if deepest is None:
+            assert ratio > 0.95 and res.metrics["vehicles_in_contact"] == 0     # the default holds the circle
+        else:
+            assert ratio < deepest and res.metrics["vehicles_in_contact"] >= 5  # sinks to about 0.13 d
+
+
+def test_leader_mode_choices_are_parameters():
+    sc = fe.get_scenario("Formation-StaticObstacleLeader-v0")
+    base = fe.NASH_NSB_PRESETS["nash-nsb-leader-3r"]
+    default = fe.simulate(sc, fe.NashNSBBCPolicy(sc, params=base)).metrics
+    fast = fe.simulate(sc, fe.NashNSBBCPolicy(sc, params=dataclasses.replace(base, leader_return_stiffness=4.0)))
+    alone = fe.simulate(sc, fe.NashNSBBCPolicy(sc, params=dataclasses.replace(
+        base, broadcast_reference_acceleration=False))).metrics
+    assert default["vehicles_in_contact"] == 0 and fast.metrics["vehicles_in_contact"] >= 3   # ω = 2 rad/s
+    assert default["formation_error_rms"] < 1e-3 < alone["formation_error_rms"]   # followers lag without it
+    with pytest.raises(ValueError, match="leader_return_stiffness"):
+        fe.NashNSBParams(leader_return_stiffness=0.0)
+    with pytest.raises(TypeError, match="broadcast_reference_acceleration"):
+        fe.NashNSBParams(broadcast_reference_acceleration="yes")
+
+
+def test_fig_7_5_the_leader_and_four_followers_touch():
+    res = run("Formation-StaticObstacleLeaderTight-v0")
+    d = np.linalg.norm(res.p[:, :, None] - res.obs_p[:, None], axis=-1) - res.obs_r - res.scenario.vehicle_radius
+    assert sorted(np.flatnonzero((d < 0).any(axis=(0, 2))).tolist()) == [0, 1, 3, 6, 7]
+
+
+def test_figs_7_37_to_7_40_the_leader_avoids_the_pair_on_its_path():
+    new = fe.simulate(fe.get_scenario("Formation-TwoObstaclesSideBySide-v1"),
+                      fe.make_policy("nash-nsb-all", fe.get_scenario("Formation-TwoObstaclesSideBySide-v1")))
+    old = fe.simulate(fe.get_scenario("Formation-TwoObstaclesSideBySide-v0"),
+                      fe.make_policy("nash-nsb-all", fe.get_scenario("Formation-TwoObstaclesSideBySide-v0")))
+    assert new.safety_active[:, 0].any() and not old.safety_active[:, 0].any()   # v0's leader never engaged
+    m = new.metrics
+    assert m["obstacle_collisions"] == 0 and m["vehicle_collisions"] == 0 and m["formation_error_final"] < 0.05
+    assert "Formation-TwoObstaclesSideBySide-v1" in THESIS_SCENARIOS
+    assert "Formation-TwoObstaclesSideBySide-v0" not in THESIS_SCENARIOS

@@ -35,7 +35,7 @@ _thesis("StaticObstacleLeader", "7.2-7.4", "Static obstacle; only the leader avo
         "the whole triangle goes round it, shape intact.", _STATIC,
         reference_policy="nash-nsb-leader-3r")
 _thesis("StaticObstacleLeaderTight", "7.5", "Static obstacle; only the leader avoids, d = r: "
-        "followers run into the obstacle.", _STATIC,
+        "the leader grazes it and four followers run into it.", _STATIC,
         reference_policy="nash-nsb-leader-r")
 _thesis("StaticObstacle", "7.6-7.8", "Static obstacle; every vehicle avoids: the formation "
         "opens round it and closes again.", _STATIC)
@@ -53,8 +53,13 @@ _thesis("AppearingSmallObstacle", "7.29-7.32", "A small obstacle appears 5 m ahe
         [Obstacle((18.0, 0.2), 0.4, appear_time=13.0)])
 _thesis("AppearingBigObstacle", "7.33-7.36", "A bigger obstacle appears 6 m ahead of the leader.",
         [Obstacle((18.0, 0.2), 1.0, appear_time=12.0)])
-_thesis("TwoObstaclesSideBySide", "7.37-7.40", "Two static obstacles side by side.",
+_thesis("TwoObstaclesSideBySide", "-", "Release 0.1's side-by-side pair, kept for comparison: the obstacles "
+        "only reach the rear corners and the leader's avoidance never engages.",
         [Obstacle((15.0, 2.0), 0.5), Obstacle((15.0, -2.0), 0.5)])
+register(Scenario(id="Formation-TwoObstaclesSideBySide-v1", formation=_TRI, reference=_LINE,
+                  obstacles=(Obstacle((15.0, 0.9), 0.6), Obstacle((15.0, -2.4), 0.6)), thesis_figures="7.37-7.40",
+                  description="Two static obstacles side by side across the team's path, 2.1 m apart: the "
+                              "leader avoids one, the formation splits round both."))
 _thesis("TwoObstaclesInLine", "7.41-7.44", "Two static obstacles one after the other.",
         [Obstacle((12.0, 0.3), 0.7), Obstacle((24.0, -0.5), 0.7)])
 register(Scenario(id="Formation-RandomObstacles-v0", formation=_TRI, reference=_LINE,
