@@ -454,25 +454,27 @@ class FormationGame:
         A, _, S, G, Hf = self._axis
         N = self.n_players
         small = (N + 1) * A.shape[0] <= 1200        # F(T) by the Hamiltonian's exponential
+        stiff = False
         try:   # the structured right-hand side, explicit: fast for every non-stiff game
-            res = integrate_riccati(self.riccati_rhs, self.compress(Hf), self.horizon, dense_output=not small,
+            res = integrate_riccati(self.riccati_rhs, self.compress(Hf), self.horizon,
                                     max_evals=EXPLICIT_EVALS, stiff_fallback=False)
             H0, settled_at = self.expand(res.H0), res.settled_at
-            shape = res.H0.shape
-
-            def a_cl(s):
-                return self._closed_loop(res.sol.sol(s).reshape(shape)) if res.sol.sol is not None else None
         except _BudgetExceeded:   # stiff (small control weight, large weights): exact steps
             H0, settled_at = riccati_by_exact_steps(A, S, G, Hf, self.horizon)
-            a_cl = None
+            stiff = True
         gain = H0[np.arange(N), 2 * np.arange(N) + 1, :] / np.array(self.control_weight)[:, None]
         T = self.horizon
 
-        def cond() -> float:
+        def cond() -> float:   # on first read: solving does not need it
             final = self._closed_loop(self.compress(H0))
             if small:
                 return closed_form_condition(A, S, G, Hf, T, final)
-            return transition_condition(a_cl, T, settled_at, final)   # no (N+1) 2N square matrix
+            if stiff:
+                return transition_condition(None, T, settled_at, final)
+            # along the Riccati solution, integrated again with dense output (no (N+1) 2N square matrix)
+            dense = integrate_riccati(self.riccati_rhs, self.compress(Hf), T, dense_output=True).sol.sol
+            shape = self.compress(Hf).shape
+            return transition_condition(lambda s: self._closed_loop(dense(s).reshape(shape)), T, settled_at, final)
         return GameSolution(H0=H0, gain_axis=gain, settled_at=settled_at, _cond=cond)
 
     def _closed_loop(self, Hc: np.ndarray) -> np.ndarray:
