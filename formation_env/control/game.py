@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import functools
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -45,7 +46,7 @@ from ..sim.formation import Formation
 ESCAPE_FACTOR = 1e8
 #: max|dH/ds| below this times max|H|: the Riccati solution has settled (see integrate_riccati)
 STEADY_TOL = 1e-10
-#: right-hand sides one integration method may take before the next is tried (a guard against hangs)
+#: right-hand sides one integration may take (a guard against hangs)
 MAX_EVALS = 400_000
 #: right-hand sides the explicit route of FormationGame may take before the exact-step route
 #: takes over (the thesis's game needs about 500)
@@ -61,7 +62,7 @@ def riccati_rhs_dense(H: np.ndarray, A: np.ndarray, S: np.ndarray, G: np.ndarray
     return -H @ A - A.T @ H - G + H @ P
 
 
-class _BudgetExceeded(Exception):
+class _BudgetExceeded(RuntimeError):
     """An explicit integration needed more right-hand sides than its budget (a stiff problem)."""
 
 
@@ -79,12 +80,12 @@ class RiccatiSolution:
 
 def integrate_riccati(rhs, Hf: np.ndarray, T: float, *, rtol: float = 1e-10, atol: float = 1e-10,
                       dense_output: bool = False, steady_tol: float = STEADY_TOL,
-                      max_evals: int = MAX_EVALS, stiff_fallback: bool = True) -> RiccatiSolution:
+                      max_evals: int = MAX_EVALS) -> RiccatiSolution:
     """Integrate ``dH/dt = rhs(H)`` backwards from ``H(T) = Hf`` to ``t = 0``.
 
-    Integrates in reversed time ``s = T - t`` with DOP853 and, if that needs more than
-    ``max_evals`` right-hand sides (a stiff problem), again with the implicit Radau method
-    (with ``stiff_fallback=False``, raises ``_BudgetExceeded`` instead).
+    Integrates in reversed time ``s = T - t`` with DOP853, at most ``max_evals`` right-hand
+    sides (more means a stiff problem: :class:`FormationGame` then takes exact steps,
+    :func:`riccati_by_exact_steps`).
     The equations are autonomous, so once ``max|dH/ds| <= steady_tol * max|H|`` the solution
     has settled and stays there: integration stops and ``H(0)`` is the settled value (what a
     long horizon's receding-horizon gain converges to). Only ``H`` is integrated: a companion
@@ -96,7 +97,7 @@ def integrate_riccati(rhs, Hf: np.ndarray, T: float, *, rtol: float = 1e-10, ato
         If the solution escapes (|H| grows past ``ESCAPE_FACTOR`` times its terminal size):
         the equilibrium does not exist on [0, T].
     RuntimeError
-        If neither method finishes within its budget (never seen; a guard against hangs).
+        If the integration needs more than ``max_evals`` right-hand sides (a guard against hangs).
     """
     shape, limit = Hf.shape, ESCAPE_FACTOR * (1.0 + np.abs(Hf).max())
     calls = [0]
@@ -104,7 +105,8 @@ def integrate_riccati(rhs, Hf: np.ndarray, T: float, *, rtol: float = 1e-10, ato
     def f(_s, y, budget):
         calls[0] += 1
         if calls[0] > budget:
-            raise _BudgetExceeded
+            raise _BudgetExceeded(f"the Riccati integration needed more than {budget} right-hand sides: the "
+                                  "game is stiff (use FormationGame, which then takes exact steps)")
         return -rhs(y.reshape(shape)).ravel()
 
     def escape(_s, y, _budget):
@@ -119,24 +121,9 @@ def integrate_riccati(rhs, Hf: np.ndarray, T: float, *, rtol: float = 1e-10, ato
 
     escape.terminal = True
     settled.terminal, settled.direction = True, -1
-    last = None
-    methods = ("DOP853", "Radau") if stiff_fallback else ("DOP853",)
-    for method in methods:
-        calls[0] = 0
-        try:
-            with np.errstate(over="ignore", invalid="ignore"):
-                sol = scipy.integrate.solve_ivp(f, (0.0, T), Hf.ravel(), method=method, rtol=rtol, atol=atol,
-                                                events=(escape, settled), dense_output=dense_output,
-                                                args=(max_evals,))
-        except _BudgetExceeded:
-            if not stiff_fallback:
-                raise
-            last = method
-            continue
-        break
-    else:
-        raise RuntimeError(f"the Riccati integration did not finish within {max_evals} right-hand sides with "
-                           f"{last} (nor with DOP853 before it); the game's weights are too far apart")
+    with np.errstate(over="ignore", invalid="ignore"):
+        sol = scipy.integrate.solve_ivp(f, (0.0, T), Hf.ravel(), method="DOP853", rtol=rtol, atol=atol,
+                                        events=(escape, settled), dense_output=dense_output, args=(max_evals,))
     if sol.t_events[0].size or not np.all(np.isfinite(sol.y[:, -1])) or sol.status == -1:
         t_escape = T - sol.t[-1]
         raise NoEquilibriumError(
@@ -163,14 +150,14 @@ def closed_form_condition(A, S, G, Hf, T: float, final_a_cl: np.ndarray) -> floa
 def transition_condition(a_cl, T: float, settled_at: float | None, final_a_cl: np.ndarray) -> float:
     """cond(F(T)) with ``dF/ds = -A_cl(s) F``, ``F(0) = I`` (the closed form's matrix), or inf.
 
-    ``a_cl(s)`` gives the closed-loop matrix along reversed time up to ``settled_at`` (None:
-    not known, e.g. after the exact-step route), after which it is the constant
+    ``a_cl(s)`` gives the closed-loop matrix along reversed time up to ``settled_at``, after
+    which it is the constant
     ``final_a_cl`` (its value at t = 0). F grows like ``e^{|Re lambda| T}`` for the fastest
     closed-loop mode: where that overflows, the condition number is reported as inf without
     computing F (it is then meaningless anyway, and the Riccati route does not need it).
     """
     growth = float(np.abs(np.linalg.eigvals(final_a_cl).real).max()) * T
-    if a_cl is None or growth > 300.0:
+    if growth > 300.0:
         return math.inf
     n = final_a_cl.shape[0]
     s_end = T if settled_at is None else min(settled_at, T)
@@ -196,8 +183,6 @@ def riccati_by_exact_steps(A, S, G, Hf, T: float, *, steady_tol: float = STEADY_
     Returns ``(H0, settled_at)``; raises :class:`NoEquilibriumError` on an escape and
     ``RuntimeError`` past ``time_budget`` seconds.
     """
-    import time
-
     N, n, _ = S.shape
     M = hamiltonian(A, S, G)
     h = min(T, EXACT_STEP_REACH / max(np.abs(np.linalg.eigvals(M)).max(), 1e-12))
@@ -285,7 +270,8 @@ class GameSolution:
         integration stopped there); None if it was still moving at t = 0.
     cond_F : float
         Condition number of ``F(T)`` (large for long horizons, inf where F overflows; not a
-        reason to refuse: the Riccati route does not use F). Computed when first read.
+        reason to refuse: the Riccati route does not use F). Computed when first read; nan for a
+        stiff game too big for the Hamiltonian's exponential (not computed).
     """
 
     H0: np.ndarray
@@ -456,8 +442,7 @@ class FormationGame:
         small = (N + 1) * A.shape[0] <= 1200        # F(T) by the Hamiltonian's exponential
         stiff = False
         try:   # the structured right-hand side, explicit: fast for every non-stiff game
-            res = integrate_riccati(self.riccati_rhs, self.compress(Hf), self.horizon,
-                                    max_evals=EXPLICIT_EVALS, stiff_fallback=False)
+            res = integrate_riccati(self.riccati_rhs, self.compress(Hf), self.horizon, max_evals=EXPLICIT_EVALS)
             H0, settled_at = self.expand(res.H0), res.settled_at
         except _BudgetExceeded:   # stiff (small control weight, large weights): exact steps
             H0, settled_at = riccati_by_exact_steps(A, S, G, Hf, self.horizon)
@@ -469,8 +454,8 @@ class FormationGame:
             final = self._closed_loop(self.compress(H0))
             if small:
                 return closed_form_condition(A, S, G, Hf, T, final)
-            if stiff:
-                return transition_condition(None, T, settled_at, final)
+            if stiff:      # not computed: the exact steps keep no dense solution of a game this big
+                return math.nan
             # along the Riccati solution, integrated again with dense output (no (N+1) 2N square matrix)
             dense = integrate_riccati(self.riccati_rhs, self.compress(Hf), T, dense_output=True).sol.sol
             shape = self.compress(Hf).shape
