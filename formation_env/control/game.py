@@ -49,10 +49,10 @@ STEADY_TOL = 1e-10
 #: right-hand sides one integration may take (a guard against hangs)
 MAX_EVALS = 400_000
 #: right-hand sides the explicit route of FormationGame may take before the exact-step route
-#: takes over (the thesis's game needs about 500)
-EXPLICIT_EVALS = 30_000
+#: takes over (the thesis-like games need about 500, from 10 to 105 vehicles)
+EXPLICIT_EVALS = 10_000
 #: exact steps span this many time constants of the fastest Hamiltonian mode (cond F <= e^(2 x this))
-EXACT_STEP_REACH = 3.0
+EXACT_STEP_REACH = 5.0
 
 
 # ----------------------------------------------------------------- generic LQ game routes
