@@ -6,6 +6,8 @@ import time
 import numpy as np
 import pytest
 import scipy.linalg
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from formation_env import Formation, FormationGame, NoEquilibriumError, line, triangle
 from formation_env.control.game import (
@@ -267,3 +269,18 @@ def test_bad_game_arguments():
         FormationGame(triangle(2), 1.0, control_weight=[1.0, 2.0])
     with pytest.raises(ValueError, match="leader_weight"):
         FormationGame(triangle(2), 1.0, leader_weight=float("nan"))
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(2, 4), T=st.floats(0.5, 6.0), r=st.floats(1e-3, 10.0), g=st.floats(0.0, 50.0),
+       w=st.lists(st.floats(0.1, 20.0), min_size=3, max_size=3))
+def test_exact_steps_and_the_ode_agree_on_random_games(n, T, r, g, w):
+    """Property: the stiff route and the explicit route give the same H(0) on random small games."""
+    f = line(n)
+    q = len(f.edges)
+    f = Formation(f.offsets, f.edges, running_weights=w[:q], terminal_weights=w[-q:])
+    game = FormationGame(f, T, leader_weight=g, leader_terminal_weight=g, control_weight=r)
+    A, _, S, G, Hf = game.axis_matrices()
+    ode = integrate_riccati(lambda H: riccati_rhs_dense(H, A, S, G), Hf, T, max_evals=10**7).H0
+    steps, _ = riccati_by_exact_steps(A, S, G, Hf, T)
+    np.testing.assert_allclose(steps, ode, rtol=1e-7, atol=1e-8 * np.abs(ode).max())

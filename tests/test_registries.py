@@ -8,6 +8,8 @@ import json
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import formation_env as fe
 from formation_env.cli import main
@@ -180,3 +182,13 @@ def test_the_old_signal_names_still_read():
     env.reset(seed=0)
     step = fe.NashNSBBCPolicy(sc).act(env.state())
     assert step.u_nash is step.u_nominal and step.nsb_active is step.safety_active
+
+
+@settings(max_examples=200, deadline=None)
+@given(spec=st.text(alphabet="ab=:-/ .x", max_size=12))
+def test_any_spec_string_is_made_or_refused_with_the_packages_error(spec):
+    sc = fe.get_scenario("Formation-Free-v0")
+    try:
+        fe.make_policy(spec, sc)
+    except (fe.InvalidArgumentError, fe.UnknownPolicyError):
+        pass
