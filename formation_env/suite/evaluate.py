@@ -151,11 +151,10 @@ def resolve_policies(specs: Sequence[str]) -> tuple[dict, dict]:
     """
     factories, descriptions = {}, {}
     for spec in specs:
-        label, name, _ = parse_policy_spec(spec)
+        label, _, _ = parse_policy_spec(spec)
         if label in factories:
             raise InvalidArgumentError(f"policy {label!r} is named twice")
-        target = spec.partition("=")[2] if "=" in spec else spec
-        descriptions[label] = describe_policy(target)          # an unknown name fails here
+        descriptions[label] = describe_policy(spec)            # an unknown name fails here
         factories[label] = functools.partial(make_policy, spec)
     return factories, descriptions
 
