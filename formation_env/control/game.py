@@ -135,9 +135,14 @@ def integrate_riccati(rhs, Hf: np.ndarray, T: float, *, rtol: float = 1e-10, ato
     return RiccatiSolution(sol.y[:, -1].reshape(shape), settled_at, sol)
 
 
+def _overflows(final_a_cl: np.ndarray, T: float) -> bool:
+    """Whether F(T) would grow past ~e^300: its fastest closed-loop mode times the horizon."""
+    return float(np.abs(np.linalg.eigvals(final_a_cl).real).max()) * T > 300.0
+
+
 def closed_form_condition(A, S, G, Hf, T: float, final_a_cl: np.ndarray) -> float:
     """cond(F(T)) of the closed form, ``F(T) = [I 0 ... 0] e^{-MT} [I; H_f]``, or inf where it overflows."""
-    if float(np.abs(np.linalg.eigvals(final_a_cl).real).max()) * T > 300.0:
+    if _overflows(final_a_cl, T):
         return math.inf
     n = A.shape[0]
     with np.errstate(over="ignore", invalid="ignore"):
@@ -156,8 +161,7 @@ def transition_condition(a_cl, T: float, settled_at: float | None, final_a_cl: n
     closed-loop mode: where that overflows, the condition number is reported as inf without
     computing F (it is then meaningless anyway, and the Riccati route does not need it).
     """
-    growth = float(np.abs(np.linalg.eigvals(final_a_cl).real).max()) * T
-    if growth > 300.0:
+    if _overflows(final_a_cl, T):
         return math.inf
     n = final_a_cl.shape[0]
     s_end = T if settled_at is None else min(settled_at, T)

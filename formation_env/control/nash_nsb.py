@@ -44,6 +44,7 @@ from .registry import register_policy
 
 AVOID_MODES = ("all", "leader", "none")
 
+
 @dataclass(frozen=True)
 class NashNSBParams:
     """Settings of :class:`NashNSBBCPolicy` (frozen, validated).

@@ -66,8 +66,7 @@ class FormationEnv(gym.Env):
         self._ep = Episodes(scenario, 1, self.options, need_reference=self.residual)
         sc = self.scenario = self._ep.scenario
         self.metadata = dict(self.metadata, render_fps=round(1.0 / sc.dt))
-        self._renderer = LazyRenderer(sc, render_mode, self.metadata["render_fps"],  # checks the mode
-                                      self._ep.safety_radius)
+        self._renderer = LazyRenderer(self._ep, render_mode, self.metadata["render_fps"])  # checks the mode
         self.render_mode = render_mode
         self.action_space, self.observation_space = joint_spaces(self._ep)
 
@@ -86,7 +85,7 @@ class FormationEnv(gym.Env):
         return self._ep.state()[0], float(rewards[0].sum()), bool(terminated[0]), bool(truncated[0]), info
 
     def render(self):
-        return self._renderer.frame(self._ep.core)
+        return self._renderer.frame()
 
     def close(self) -> None:
         self._renderer.close()

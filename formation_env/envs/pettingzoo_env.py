@@ -34,8 +34,7 @@ class FormationParallelEnv(ParallelEnv):
         sc = self.scenario = self._ep.scenario
         f = sc.formation
         self.metadata = dict(self.metadata, render_fps=round(1.0 / sc.dt))
-        self._renderer = LazyRenderer(sc, render_mode, self.metadata["render_fps"],  # checks the mode
-                                      self._ep.safety_radius)
+        self._renderer = LazyRenderer(self._ep, render_mode, self.metadata["render_fps"])  # checks the mode
         self.render_mode = render_mode
         order = [f.leader] + [i for i in range(f.n_vehicles) if i != f.leader]
         self._index = {f"vehicle_{i}": i for i in order}
@@ -114,7 +113,7 @@ class FormationParallelEnv(ParallelEnv):
         return self._ep.state()[0]
 
     def render(self):
-        return self._renderer.frame(self._ep.core)
+        return self._renderer.frame()
 
     def close(self) -> None:
         self._renderer.close()

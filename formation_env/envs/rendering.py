@@ -88,20 +88,26 @@ class Renderer:
 
 
 class LazyRenderer:
-    """What every front end holds: a :class:`Renderer` made on the first frame, if any."""
+    """What every front end holds: a :class:`Renderer` of its :class:`Episodes`, made on the first frame.
 
-    def __init__(self, scenario, mode: str | None, fps: float, safety_radius=None) -> None:
+    The safety circles are those of the episodes' reference controller
+    (:meth:`Episodes.safety_radius`).
+    """
+
+    def __init__(self, episodes, mode: str | None, fps: float) -> None:
         if mode is not None and mode not in RENDER_MODES:
             raise InvalidArgumentError(f"render_mode must be one of {RENDER_MODES} or None, got {mode!r}")
-        self.scenario, self.mode, self.fps, self.safety_radius = scenario, mode, fps, safety_radius
+        self.episodes, self.mode, self.fps = episodes, mode, fps
         self._renderer: Renderer | None = None
 
-    def frame(self, core, row: int = 0):
-        """Draw row ``row`` of a BatchCore; None without a render mode (and in "human" mode)."""
+    def frame(self, row: int = 0):
+        """Draw row ``row``; None without a render mode (and in "human" mode)."""
         if self.mode is None:
             return None
+        ep = self.episodes
         if self._renderer is None:
-            self._renderer = Renderer(self.scenario, self.mode, self.fps, self.safety_radius)
+            self._renderer = Renderer(ep.scenario, self.mode, self.fps, ep.safety_radius)
+        core = ep.core
         op, _, pres = core.obstacles()
         return self._renderer.draw(core.p[row], core.desired()[0][row], op[row], core.obs_radius[row],
                                    pres[row], float(core.t[row]))

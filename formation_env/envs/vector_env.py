@@ -47,8 +47,7 @@ class FormationVectorEnv(VectorEnv):
         sc = self.scenario = self._ep.scenario
         self.num_envs = self._ep.core.B
         self.metadata = dict(self.metadata, render_fps=round(1.0 / sc.dt))
-        self._renderer = LazyRenderer(sc, render_mode, self.metadata["render_fps"],  # checks the mode
-                                      self._ep.safety_radius)
+        self._renderer = LazyRenderer(self._ep, render_mode, self.metadata["render_fps"])  # checks the mode
         self.render_mode = render_mode
         self.single_action_space, self.single_observation_space = joint_spaces(self._ep)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -94,7 +93,7 @@ class FormationVectorEnv(VectorEnv):
         return out
 
     def render(self):
-        return self._renderer.frame(self._ep.core)
+        return self._renderer.frame()
 
     def close_extras(self, **kwargs) -> None:
         self._renderer.close()
