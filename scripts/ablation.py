@@ -5,8 +5,9 @@
 Runs the thesis preset (``nash-nsb-thesis``), the default (``nash-nsb-all``) and the default
 with each mechanism the package adds switched off, on every registered scenario of the
 package except the two leader-only copies of ``Formation-StaticObstacle-v0`` (for a controller
-with its own settings they are the same task: counted once), over the suite's perturbed
-seeds. Rows go to ``<out>/episodes.jsonl`` (resumable, as every suite); the table is printed and
+with its own settings they are the same task: counted once) and on dense random obstacles
+(``RandomObstacles(count=6, gap=1.0)``, where safety circles overlap), over the suite's
+perturbed seeds. Rows go to ``<out>/episodes.jsonl`` (resumable, as every suite); the table is printed and
 written to ``<out>/ablation.md``.
 """
 
@@ -24,21 +25,31 @@ import formation_env as fe
 from formation_env.scenarios import BUILTIN_SCENARIOS
 from formation_env.suite.evaluate import Perturbation, ci95, evaluate
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from safety_runs import dense_random_obstacles  # noqa: E402
+
 DEFAULT = fe.NASH_NSB_PRESETS["nash-nsb-all"]
+
+
+def _nsb(**changes) -> fe.NashNSBParams:
+    return dataclasses.replace(DEFAULT, nsb=dataclasses.replace(DEFAULT.nsb, **changes))
+
+
 VARIANTS = {   # name -> (params, why the mechanism is there)
     "nash-nsb-thesis": (fe.NASH_NSB_PRESETS["nash-nsb-thesis"], "the thesis's law as literally as it runs"),
     "nash-nsb-all": (DEFAULT, "the package's default"),
-    "no-lookahead": (dataclasses.replace(DEFAULT, nsb=dataclasses.replace(DEFAULT.nsb, lookahead=0.0)),
-                     "activation widened by the closing speed, so a fast obstacle is met before the circle"),
-    "no-hysteresis": (dataclasses.replace(DEFAULT, nsb=dataclasses.replace(DEFAULT.nsb, hysteresis=0.0)),
-                      "a release band against chattering at the activation boundary"),
-    "no-side-keeping": (dataclasses.replace(DEFAULT, nsb=dataclasses.replace(DEFAULT.nsb, min_slide=0.0)),
-                        "a kept side and a least tangential push against head-on deadlock"),
+    "switched": (_nsb(activation="switched"),
+                 "barrier constraints in one QP instead of switched tasks (release 0.1's activation circle, "
+                 "look-ahead, hysteresis band and primary task): a command continuous in the state"),
+    "no-push": (_nsb(min_slide=0.0), "a tangential push, growing from zero, against head-on deadlock"),
+    "no-enclosing-circles": (_nsb(enclose_clusters=False),
+                             "overlapping safety circles gone round as one, so no wedge between them holds a vehicle"),
     "no-vehicle-avoidance": (dataclasses.replace(DEFAULT, vehicle_safety_distance=None),
-                             "the other vehicles as obstacles of the same task (0.5 m between centres)"),
+                             "the other vehicles as constraints of the same QP (0.5 m between centres)"),
 }
 SCENARIOS = [s for s in BUILTIN_SCENARIOS
              if s not in ("Formation-StaticObstacleLeader-v0", "Formation-StaticObstacleLeaderTight-v0")]
+SCENARIOS.append(dense_random_obstacles(6))     # where circles overlap: what the enclosing circles are for
 
 
 def _make(params, scenario, seed=None):
@@ -47,8 +58,9 @@ def _make(params, scenario, seed=None):
 
 def table(rows: list[dict]) -> str:
     out = ["| configuration | episodes | contact-free | vehicles touching an obstacle (mean) | Σ J_i | "
-           "formation RMS [m] | max jump [m/s²] (median / max) | reactivations (mean) | why it is there |",
-           "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+           "formation RMS [m] | recovered (final < 5 cm) | max jump [m/s²] (median / max) | reactivations (mean) | "
+           "why it is there |",
+           "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for name, (_, why) in VARIANTS.items():
         g = [r for r in rows if r["policy"] == name]
         if not g:
@@ -59,6 +71,7 @@ def table(rows: list[dict]) -> str:
         touching = np.mean([r["vehicles_in_contact"] for r in g])
         out.append(f"| `{name}` | {len(g)} | {100 * free:.1f}% | {touching:.2f} | "
                    f"{cost:.4g} ± {half:.2g} | {np.mean([r['formation_error_rms'] for r in g]):.3f} | "
+                   f"{100 * np.mean([r['formation_error_final'] < 0.05 for r in g]):.1f}% | "
                    f"{np.median(jumps):.2f} / {max(jumps):.2f} | {np.mean([r['reactivations'] for r in g]):.2f} | "
                    f"{why} |")
     return "\n".join(out)

@@ -27,7 +27,8 @@ from formation_env.suite.evaluate import Perturbation, evaluate
 POLICIES = ["nash-nsb-all", "nash-nsb-thesis"]
 
 
-def _dense(count: int) -> str:
+def dense_random_obstacles(count: int) -> str:
+    """``Formation-RandomObstacles-v0`` with ``count`` obstacles 1 m apart, registered in this process."""
     sid = f"Formation-RandomObstaclesDense{count}-v0"
     if sid not in fe.list_scenarios():
         base = fe.get_scenario("Formation-RandomObstacles-v0")
@@ -65,13 +66,19 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--part", choices=["suite", "random"], required=True)
     ap.add_argument("--out", default="docs/results/safety")
+    ap.add_argument("--seeds", type=int, default=None,
+                    help="only the first this many seeds (a quick look; the committed runs use all)")
     args = ap.parse_args()
+    if args.seeds is not None and args.seeds < 1:
+        ap.error(f"--seeds must be at least 1, got {args.seeds}")
     if args.part == "suite":   # the two leader-only copies of the static obstacle are the same task here
         scenarios = [s for s in BUILTIN_SCENARIOS
                      if s not in ("Formation-StaticObstacleLeader-v0", "Formation-StaticObstacleLeaderTight-v0")]
         seeds = list(range(100))
     else:
-        scenarios, seeds = ["Formation-RandomObstacles-v0", _dense(5), _dense(6)], list(range(1000))
+        scenarios = ["Formation-RandomObstacles-v0", dense_random_obstacles(5), dense_random_obstacles(6)]
+        seeds = list(range(1000))
+    seeds = seeds[:args.seeds] if args.seeds else seeds
     out = Path(args.out) / args.part
     rows = evaluate(POLICIES, scenarios, seeds, out, perturbation=Perturbation(), figures=False,
                     progress=sys.stderr.isatty())

@@ -9,7 +9,7 @@ from formation_env import NSBParams
 from formation_env.control.nsb import nsb_command
 from formation_env.sim.dynamics import step
 
-P = NSBParams()
+P = NSBParams(activation="switched")      # this file: the switched layer; test_nsb_smooth.py: the default
 
 
 def one(p, v, u, obs, d, obs_v=(0.0, 0.0), active=False, side=0.0, params=P, present=True):
@@ -70,7 +70,7 @@ def test_head_on_deadlock_is_escaped():
     assert sig.min() > 1.5 - 0.05                        # never sank into the safety circle
     toggles = np.count_nonzero(np.diff(flags.astype(int)))
     assert toggles <= 4                                  # no chattering at the boundary
-    stuck, _, _ = _run((0, 0), (0, 0), (10, 0), (5, 0), 1.5, params=NSBParams(min_slide=0.0))
+    stuck, _, _ = _run((0, 0), (0, 0), (10, 0), (5, 0), 1.5, params=NSBParams(activation="switched", min_slide=0.0))
     assert np.linalg.norm(stuck - (10, 0)) > 5           # without the escape it stalls
 
 
@@ -81,7 +81,7 @@ def test_lookahead_stops_a_fast_vehicle_on_the_circle():
     _, sig, _ = _run(**fast)
     assert sig.min() > d - 0.02
     # activated at the circle itself it sinks by |sigma_dot| / (e omega) (critically damped)
-    _, sig0, _ = _run(**fast, params=NSBParams(lookahead=0.0))
+    _, sig0, _ = _run(**fast, params=NSBParams(activation="switched", lookahead=0.0))
     omega = math.sqrt(P.k_p)
     assert d - sig0.min() == pytest.approx(speed / (math.e * omega), rel=0.01)
 

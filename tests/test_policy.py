@@ -93,10 +93,10 @@ def test_an_unstable_sampled_loop_is_refused_unless_asked_for(change, radius):
         fe.NashNSBBCPolicy(sc)
     with pytest.raises(fe.UnstableSamplingError):
         fe.make_policy("nash-cbf", sc) if importlib.util.find_spec("qpsolvers") else fe.make_policy("nash", sc)
-    pol = fe.NashNSBBCPolicy(sc, params=fe.NashNSBParams(allow_unstable=True))      # the opt-out, for study
+    pol = fe.NashNSBBCPolicy(sc, params=fe.NashNSBParams(allow_unstable=True, avoid="none"))  # the opt-out
     game = pol.game
     best = game.largest_stable_dt(sc.dt)
     assert game.stability(0.999 * best)["sampled_stable"] and not game.stability(1.001 * best)["sampled_stable"]
-    # and it is unstable indeed: the team drifts apart or sits at the actuator bound
+    # and the Nash loop is unstable indeed: the team drifts apart or sits at the actuator bound
     m = fe.simulate(sc, pol).metrics
     assert m["formation_error_final"] > 1.0 or m["saturation_share"] > 0.5

@@ -4,11 +4,13 @@
 (:mod:`formation_env.control.game`), then the obstacle layer of :mod:`formation_env.control.nsb`:
 
 * ``avoid="none"``: the Nash command alone.
-* ``avoid="all"``: every vehicle runs NSB on its own command; the formation gives way
-  during the avoidance and recovers after it (thesis Fig. 7.6 onwards). The other vehicles
-  are obstacles of this layer too, with safety distance ``params.vehicle_safety_distance``
-  (centre to centre): vehicles pushed aside by an obstacle would otherwise run into each
-  other, which the thesis's obstacle task does not cover.
+* ``avoid="all"``: every vehicle's command goes through the NSB layer; the formation gives
+  way during the avoidance and recovers after it (thesis Fig. 7.6 onwards). The other
+  vehicles are obstacles of this layer too, with safety distance
+  ``params.vehicle_safety_distance`` (centre to centre): vehicles pushed aside by an obstacle
+  would otherwise run into each other, which the thesis's obstacle task does not cover. By
+  default the layer is the smooth one (:mod:`formation_env.control.nsb_smooth`: the tasks as
+  barrier constraints of one QP for the team, a command continuous in the state).
 * ``avoid="leader"``: NSB shapes the formation's reference, the point every slot follows,
   with the leader's safety radius ``d = leader_safety_factor * r + leader_safety_margin``. The whole team then
   moves around the obstacle and keeps its shape (thesis Figs. 7.2 and 7.5). Pushing only the
@@ -19,8 +21,8 @@ The controller's settings are a :class:`NashNSBParams`; :data:`PRESETS` holds th
 configurations under their policy-registry names, and a scenario's ``reference_policy``
 names the one its figure uses.
 
-The policy keeps a little memory between calls: the hysteresis flags and kept sides of the
-obstacle tasks and, in leader mode, the shaped reference. It is advanced by the time stored
+The policy keeps a little memory between calls: which obstacle tasks were in charge, their
+kept sides and, in leader mode, the shaped reference. It is advanced by the time stored
 in the state: a call at a later time advances it, a call at the same time repeats the last
 step (calls are idempotent), a call at an earlier time restarts that batch row.
 """
@@ -134,16 +136,16 @@ PRESETS: dict[str, NashNSBParams] = {
     # look-ahead, no hysteresis, no side keeping, vehicles not obstacles of one another
     "nash-nsb-thesis": NashNSBParams(avoid="all", safety_margin=0.0, vehicle_safety_distance=None,
                                      nsb=NSBParams(k_p=0.01, hysteresis=0.0, min_slide=0.0, lookahead=0.0,
-                                                   level="thesis")),
+                                                   level="thesis", activation="switched")),
 }
 
 #: one-line descriptions of the presets (the evaluation reports show them)
 PRESET_DESCRIPTIONS = {
-    "nash-nsb-all": "reference: Nash + NSB, every vehicle avoids (thesis Fig. 7.6 on)",
+    "nash-nsb-all": "reference: Nash + smooth NSB (barrier constraints, one team QP), every vehicle avoids",
     "nash-nsb-leader-3r": "reference: Nash + NSB, only the leader avoids, d = 3r (Fig. 7.2)",
     "nash-nsb-leader-r": "reference: Nash + NSB, only the leader avoids, d = r (Fig. 7.5)",
     "nash": "Nash formation command, no avoidance",
-    "nash-nsb-thesis": "the thesis's law literally: eq. 36 at velocity level, Λ_o = 0.01, no additions",
+    "nash-nsb-thesis": "the thesis's law literally: eq. 36 at velocity level, Λ_o = 0.01, switched, no additions",
 }
 
 

@@ -1,5 +1,10 @@
 r"""Null-space-based behavioural control (thesis Sec. 5.5), made consistent for double integrators.
 
+Two layers share the task below: the default, smooth one (``NSBParams(activation="smooth")``,
+:mod:`formation_env.control.nsb_smooth`: the tasks as constraints of one small QP, in charge
+exactly while the nominal breaks them) and the switched one this module describes
+(``activation="switched"``: an activation circle, a hysteresis band, a primary task).
+
 The thesis writes the obstacle task at velocity level and adds its output to an
 acceleration command. Here the task is written at acceleration level instead. For a vehicle
 at ``p`` with velocity ``v`` and an obstacle at ``p_o`` moving at constant ``v_o``:
@@ -51,15 +56,16 @@ acceleration is at least ``min_slide`` times the nominal's inward push.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from .._validate import positive
 from ..errors import InvalidArgumentError
+from .nsb_smooth import pair_difference, smooth_command
 
 LEVELS = ("acceleration", "thesis")
+ACTIVATIONS = ("smooth", "switched")
 
 
 @dataclass(frozen=True)
@@ -81,6 +87,22 @@ class NSBParams:
     lookahead : float or None
         Widening of the activation circle per unit closing speed [s]; ``None`` means
         ``2 / k_d``.
+    activation : {"smooth", "switched"}
+        ``"smooth"`` (default): the tasks are barrier constraints of one small QP, in charge
+        exactly while the nominal would break them; the command is continuous in the state
+        (:mod:`formation_env.control.nsb_smooth`; ``hysteresis`` and ``lookahead`` unused,
+        ``min_slide`` scales the push by how far the nominal breaks the constraint).
+        ``"switched"``: the activation circle, hysteresis band and primary-task resolution of
+        this module's docstring (release 0.1's law; the command jumps where a task takes charge).
+    obstacle_weight, vehicle_weight : float
+        Smooth layer: weights of a broken obstacle or vehicle constraint in its QP, as
+        multiples of the squared change of the command. Large means nearly hard (a single
+        broken constraint is met up to ``1 / (1 + weight)`` of the shortfall); where
+        constraints conflict, the lighter ones (other vehicles) give way.
+    enclose_clusters : bool
+        Smooth layer: where safety circles overlap, add the circle enclosing the cluster as a
+        constraint of weight ``vehicle_weight`` and push round it instead of round its members,
+        so that no vehicle is held in the wedge between two of them.
     level : {"acceleration", "thesis"}
         ``"acceleration"``: the task at acceleration level (the module docstring).
         ``"thesis"``: the thesis's eq. 36 read literally, its velocity-level task output
@@ -95,14 +117,22 @@ class NSBParams:
     min_slide: float = 0.5
     lookahead: float | None = None
     level: str = "acceleration"
+    activation: str = "smooth"
+    obstacle_weight: float = 1e4
+    enclose_clusters: bool = True
+    vehicle_weight: float = 1e2
 
     def __post_init__(self) -> None:
-        for name in ("k_p", "k_d"):
+        for name in ("k_p", "k_d", "obstacle_weight", "vehicle_weight"):
             positive(name, getattr(self, name))
         positive("hysteresis", self.hysteresis, allow_zero=True)
         positive("min_slide", self.min_slide, allow_zero=True)
         if self.lookahead is not None:
             positive("lookahead", self.lookahead, allow_zero=True)
+        if not isinstance(self.enclose_clusters, (bool, np.bool_)):
+            raise TypeError(f"enclose_clusters must be a bool, got {self.enclose_clusters!r}")
+        if self.activation not in ACTIVATIONS:
+            raise InvalidArgumentError(f"activation must be one of {ACTIVATIONS}, got {self.activation!r}")
         if self.level not in LEVELS:
             raise InvalidArgumentError(f"level must be one of {LEVELS}, got {self.level!r}")
 
@@ -159,6 +189,9 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
     active, side : ndarray (B, N, K + V)
         Updated task states (feed them back next step).
     """
+    if params.activation == "smooth":
+        return smooth_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, side_prev, params,
+                              vehicle_distance=vehicle_distance, tangent=_tangent)
     B, N, m = p.shape
     K = obs_p.shape[1]
     V = N if vehicle_distance is not None else 0
@@ -179,7 +212,7 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
                          safety_radius[:, None, :], params)
         pair[:, :, :K] |= near & obs_present[:, None, :]
     if V:  # each pair of vehicles once; x @ D gives x_i - x_j exactly (D holds +1, -1, 0)
-        D = _pair_difference(N)
+        D = pair_difference(N)
         near = _in_reach([x @ D for x in xp], [x @ D for x in xv], vehicle_distance, params)
         if near.any():
             I, J = np.triu_indices(N, 1)
@@ -235,17 +268,6 @@ def _in_reach(dq, dv, d, params: NSBParams) -> np.ndarray:
     rhs += d * np.sqrt(s2)
     rhs *= 1.0 + params.hysteresis
     return s2 < rhs
-
-
-@functools.lru_cache(maxsize=16)
-def _pair_difference(N: int) -> np.ndarray:
-    """(N, pairs) matrix: column (i < j) is +1 at i and -1 at j."""
-    I, J = np.triu_indices(N, 1)
-    D = np.zeros((N, len(I)))
-    D[I, np.arange(len(I))] = 1.0
-    D[J, np.arange(len(I))] = -1.0
-    D.setflags(write=False)
-    return D
 
 
 def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -1,0 +1,249 @@
+r"""The smooth obstacle layer (the default): NSB tasks as barrier constraints of one team QP.
+
+Every task of :mod:`formation_env.control.nsb` asks the distance ``sigma`` to an obstacle to
+behave at least like a damped spring toward the safety radius ``d``:
+
+.. math::
+    \ddot\sigma = \hat r^T \ddot q + c \;\ge\; -k_p (\sigma - d) - k_d \dot\sigma,
+    \qquad c = (|\dot q|^2 - \dot\sigma^2) / \sigma ,
+
+an exponential control barrier function of ``h = sigma - d`` (``h'' + k_d h' + k_p h >= 0``):
+with ``k_d^2 >= 4 k_p`` a vehicle outside the circle never enters it while the constraint holds,
+whatever its speed. For an obstacle moving at constant velocity ``q'' = a_i``, the vehicle's
+acceleration; for two vehicles ``q'' = a_i - a_j``. The applied commands of the whole team are
+the ones closest to the nominal (Nash) commands ``u0`` that meet the constraints,
+
+.. math::
+    a^* = \arg\min_a \sum_i |a_i - u_{0,i}|^2 + \sum_c w_c \max(0, b_c - g_c^T a)^2 ,
+
+with each constraint as a penalty of weight ``w_c`` (obstacles ``obstacle_weight``, nearly hard;
+pairs of vehicles ``vehicle_weight``, which give way first where the two conflict). With one
+constraint in force this is the NSB command of the thesis's eq. 36 at acceleration level (up to
+``1 / (1 + w)`` of the shortfall): the radial part is the task's, the tangential part the
+nominal's, its projection onto the task's null space. What changes against the switched layer
+is when a task is in charge: exactly while the nominal would break its constraint, with no
+activation circle and no hysteresis band. The objective is strongly convex and its data are
+smooth in the state, so its minimiser is a Lipschitz function of the state: the command cannot
+jump when a task takes charge or lets go, and there is nothing to chatter.
+
+**One QP for the team.** A constraint between two vehicles is met by whichever of them can
+move: a vehicle pinned against an obstacle leaves the whole pair's share to the other one.
+Split in fixed halves, the pinned vehicle would face two nearly opposite constraints whose
+compromise lies far away, a command of many m/s^2 that flips sign from step to step.
+
+**Head-on deadlock.** Where the nominal points straight at an obstacle its tangential part
+vanishes and the vehicle would stop on the circle. Each real obstacle whose constraint the
+nominal breaks, by ``delta = b - r^T u_nom > 0``, adds ``min_slide * delta`` along its tangent
+to the command the QP starts from, on a side kept while ``delta > 0`` (chosen when it becomes
+positive: the side the vehicle already passes on, so that vehicles on the same side of an
+obstacle go round it the same way; else the side of the nominal's tangential part; else +90
+degrees). The push grows from zero with ``delta``, so it is continuous too.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+#: the most radial acceleration a cluster's enclosing circle asks for [m/s^2]
+ENCLOSING_PULL = 1.0
+#: Newton steps at most (the active set of a few constraints settles in two to five)
+NEWTON_STEPS = 50
+
+
+def smooth_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, side_prev, params, *,
+                   vehicle_distance: float | None = None, tangent=None):
+    """The smooth layer's commands of every vehicle, batched (arguments as ``nsb_command``).
+
+    ``tangent(r_hat, u)`` gives unit tangents (the switched layer's ``_tangent``). Returns
+    the commands (B, N, m), which tasks bind at them (B, N, K + V) and the kept sides
+    (B, N, K + V; V = N with ``vehicle_distance``, else 0).
+    """
+    B, N, m = p.shape
+    K = obs_p.shape[1]
+    V = N if vehicle_distance is not None else 0
+    active = np.zeros((B, N, K + V), bool)
+    side = np.zeros((B, N, K + V))
+    u0 = u_nom.copy()
+    if K:
+        # the real obstacles, then one enclosing circle per cluster of overlapping safety circles
+        env_c, env_v, env_d, root, member = _clusters(obs_p, obs_v, safety_radius, obs_present)
+        if not params.enclose_clusters:
+            root, member = np.zeros_like(root), np.zeros_like(member)
+        centres = np.concatenate([obs_p, env_c], axis=1)                # (B, 2K, m)
+        r_o, b_o, qd = _task(p[:, :, None, :] - centres[:, None],
+                             v[:, :, None, :] - np.concatenate([obs_v, env_v], axis=1)[:, None],
+                             np.concatenate([safety_radius, env_d], axis=1)[:, None, :], params)
+        there = np.concatenate([obs_present, root], axis=1)
+        b_o = np.where(there[:, None, :], b_o, -np.inf)                 # (B, N, 2K): r^T a_i >= b
+        # a vehicle already inside a cluster's circle when it forms (a moving or appearing obstacle
+        # closing a gap) is led out of it gently, not thrown out
+        b_o[:, :, K:] = np.minimum(b_o[:, :, K:], ENCLOSING_PULL)
+        weight_o = np.concatenate([np.full(K, params.obstacle_weight), np.full(K, params.vehicle_weight)])
+        delta = b_o - np.einsum("bnkm,bnm->bnk", r_o, u_nom)
+        # the push goes round a lone obstacle or round a cluster's enclosing circle, never round a
+        # member of a cluster (the wedge between two members is where it would trap the vehicle)
+        delta = np.where(np.concatenate([~member, np.ones_like(member)], axis=1)[:, None, :], delta, 0.0)
+        if (delta > 0).any() and params.min_slide > 0 and m > 1:
+            # a cluster's kept side lives in its root obstacle's slot (members keep none)
+            kept = np.concatenate([side_prev[:, :, :K], side_prev[:, :, :K]], axis=2)
+            push, sense = _push(u_nom, r_o, qd, delta, kept, params, tangent)
+            u0 = u0 + push
+            side[:, :, :K] = np.where(member[:, None, :], sense[:, :, K:], sense[:, :, :K])
+    else:
+        r_o, b_o, weight_o = np.zeros((B, N, 0, m)), np.zeros((B, N, 0)), np.zeros(0)
+    if V:
+        D = pair_difference(N)                                          # (N, P): x @ D = x_i - x_j
+        dq = np.einsum("bnm,np->bpm", p, D)
+        dv = np.einsum("bnm,np->bpm", v, D)
+        r_v, b_v, _ = _task(dq, dv, vehicle_distance, params)           # r^T (a_i - a_j) >= b
+        I, J = np.nonzero(D.T > 0)[1], np.nonzero(D.T < 0)[1]           # pair p = (I[p], J[p])
+    else:
+        D, r_v, b_v = np.zeros((N, 0)), np.zeros((B, 0, m)), np.zeros((B, 0))
+    slack_o = np.einsum("bnkm,bnm->bnk", r_o, u0) - b_o
+    slack_v = np.einsum("bpm,bpm->bp", r_v, np.einsum("bnm,np->bpm", u0, D)) - b_v
+    rows = np.flatnonzero((slack_o < 0).any(axis=(1, 2)) | (slack_v < 0).any(axis=1))
+    a = u0
+    if rows.size:
+        a = u0.copy()
+        out, on_o, on_v = _solve(u0[rows], r_o[rows], b_o[rows], weight_o, r_v[rows], b_v[rows], D, params)
+        a[rows] = out
+        active[rows, :, :K] = on_o[..., :K] | on_o[..., K:]     # a cluster's circle: reported on its root
+        if V:
+            pair_on = np.zeros((rows.size, N, N), bool)
+            pair_on[:, I, J] = on_v
+            pair_on[:, J, I] = on_v
+            active[rows, :, K:] = pair_on
+    return a, active, side
+
+
+@functools.lru_cache(maxsize=16)
+def pair_difference(N: int) -> np.ndarray:
+    """(N, pairs) matrix: column (i < j) is +1 at i and -1 at j."""
+    I, J = np.triu_indices(N, 1)
+    D = np.zeros((N, len(I)))
+    D[I, np.arange(len(I))] = 1.0
+    D[J, np.arange(len(I))] = -1.0
+    D.setflags(write=False)
+    return D
+
+
+def _push(u_nom, r_o, qd, delta, side_prev, params, tangent):
+    """The deadlock push and the kept sides (see the module docstring), shapes (B, N, m), (B, N, T)."""
+    pushing = delta > 0
+    t = tangent(r_o, u_nom[:, :, None, :])                             # (B, N, T, m)
+    turn_rel = np.sum(t * qd, axis=-1)                                 # the side the vehicle passes on
+    turn_nom = np.sum(t * u_nom[:, :, None, :], axis=-1)
+    fresh = np.where(np.abs(turn_rel) > 1e-3, np.sign(turn_rel),
+                     np.where(np.abs(turn_nom) > 1e-6, np.sign(turn_nom), 1.0))
+    sense = np.where(pushing, np.where(side_prev != 0, side_prev, fresh), 0.0)
+    push = params.min_slide * np.where(pushing, delta, 0.0) * sense
+    return np.einsum("bnt,bntm->bnm", push, t), sense
+
+
+def _clusters(obs_p, obs_v, d, present):
+    """The circle enclosing each cluster of present obstacles whose safety circles overlap.
+
+    Returns, per obstacle slot (B, K): the enclosing circle's centre and velocity (B, K, m)
+    and radius, whether the slot is the root of a cluster of two or more (its lowest index;
+    the circle is only there for roots), and whether the obstacle belongs to such a cluster.
+    The centre is the mean of the members' centres weighted by their safety radii, the radius
+    reaches every member's circle; the circle moves at the members' mean velocity. A circle
+    that overlaps an enclosing circle joins its cluster (else the wedge between the two would
+    trap a vehicle again), until no more join.
+    """
+    B, K, m = obs_p.shape
+    both = present[:, :, None] & present[:, None, :]
+    gap = np.linalg.norm(obs_p[:, :, None] - obs_p[:, None], axis=-1)
+    linked = ((gap < d[:, :, None] + d[:, None, :]) & both) | np.eye(K, dtype=bool)
+    for _ in range(K):
+        for _ in range(max(1, int(np.ceil(np.log2(max(K, 2)))))):  # transitive closure by squaring
+            linked = (linked.astype(np.int32) @ linked.astype(np.int32)) > 0
+        size = linked.sum(axis=-1)
+        w = linked * d[:, None, :]
+        centre = np.einsum("bkj,bjm->bkm", w, obs_p) / np.sum(w, axis=-1, keepdims=True)
+        reach = np.linalg.norm(obs_p[:, None] - centre[:, :, None], axis=-1) + d[:, None, :]   # (B, K, K)
+        radius = np.where(linked, reach, 0.0).max(axis=-1)
+        grouped = size >= 2
+        # obstacle j's circle (or its cluster's) overlapping the enclosing circle of k's cluster
+        r_j = np.where(grouped, radius, d)
+        c_j = np.where(grouped[..., None], centre, obs_p)
+        touch = np.linalg.norm(c_j[:, :, None] - centre[:, None], axis=-1) < r_j[:, :, None] + radius[:, None, :]
+        touch &= both & grouped[:, None, :]
+        grown = linked | touch | np.swapaxes(touch, 1, 2)
+        if np.array_equal(grown, linked):
+            break
+        linked = grown
+    member = present & grouped
+    root = member & (np.argmax(linked, axis=-1) == np.arange(K))
+    vel = np.einsum("bkj,bjm->bkm", linked.astype(float), obs_v) / size[..., None]
+    return centre, vel, radius, root, member
+
+
+def _task(q, qd, d, params):
+    """Unit directions, the least ``r^T q''`` allowed, and the relative velocities of pairs."""
+    sigma = np.sqrt(np.sum(q * q, axis=-1))
+    safe = np.maximum(sigma, 1e-12)
+    e_x = np.zeros(q.shape[-1])
+    e_x[0] = 1.0
+    r_hat = np.where((sigma > 1e-12)[..., None], q / safe[..., None], e_x)
+    sigma_d = np.sum(r_hat * qd, axis=-1)
+    if params.level == "thesis":     # eq. 36 literally: the velocity-level output as the radial acceleration
+        return r_hat, params.k_p * (d - sigma), qd
+    centripetal = np.maximum(np.sum(qd * qd, axis=-1) - sigma_d ** 2, 0.0) / safe
+    return r_hat, params.k_p * (d - sigma) - params.k_d * sigma_d - centripetal, qd
+
+
+def _solve(u0, r_o, b_o, weight_o, r_v, b_v, D, params):
+    """The team QP of R batch rows by damped Newton (see the module docstring).
+
+    ``u0`` (R, N, m); obstacle constraints ``r_o`` (R, N, K, m) ``>= b_o`` (R, N, K) of weights
+    ``weight_o`` (K,); vehicle
+    pairs ``r_v`` (R, P, m) ``>= b_v`` (R, P) on ``a @ D``. The objective is strongly convex and
+    piecewise quadratic: each Newton step solves one piece exactly and the backtracking keeps
+    it a descent, so the active set settles in a few steps. Returns the commands and which
+    constraints bind at them.
+    """
+    R, N, m = u0.shape
+    w_o = np.where(np.isfinite(b_o), weight_o, 0.0)
+    b_o = np.where(np.isfinite(b_o), b_o, 0.0)
+    w_v = params.vehicle_weight
+    a = u0.copy()
+
+    def evaluate(x):
+        gap_o = np.maximum(b_o - np.einsum("rnkm,rnm->rnk", r_o, x), 0.0) * (w_o > 0)
+        gap_v = np.maximum(b_v - np.einsum("rpm,rpm->rp", r_v, np.einsum("rnm,np->rpm", x, D)), 0.0)
+        f = 0.5 * (np.sum((x - u0) ** 2, axis=(1, 2)) + np.sum(w_o * gap_o ** 2, axis=(1, 2))
+                   + w_v * np.sum(gap_v ** 2, axis=1))
+        return f, gap_o, gap_v
+
+    f, gap_o, gap_v = evaluate(a)
+    eye = np.eye(N * m)
+    for _ in range(NEWTON_STEPS):
+        on_o, on_v = gap_o > 0, gap_v > 0
+        # gradient: (a - u0) - sum_c w_c gap_c g_c
+        g = (a - u0) - np.einsum("rnk,rnkm->rnm", w_o * gap_o, r_o) \
+            - w_v * np.einsum("rp,rpm,np->rnm", gap_v, r_v, D)
+        if np.all(np.sum(g * g, axis=(1, 2)) < 1e-24 * (1.0 + np.sum(a * a, axis=(1, 2)))):
+            break
+        # Hessian: I + sum_c w_c g_c g_c^T over the constraints in force
+        H = np.zeros((R, N, m, N, m))
+        Ho = np.einsum("rnk,rnki,rnkj->rnij", w_o * on_o, r_o, r_o)
+        idx = np.arange(N)
+        H[:, idx, :, idx, :] = Ho.transpose(1, 0, 2, 3)
+        if on_v.any():
+            H += w_v * np.einsum("ip,jp,rp,rpk,rpl->rikjl", D, D, on_v.astype(float), r_v, r_v)
+        H = H.reshape(R, N * m, N * m) + eye
+        step = np.linalg.solve(H, g.reshape(R, N * m, 1)).reshape(R, N, m)
+        slope = np.sum(g * step, axis=(1, 2))
+        alpha = np.ones(R)
+        for _ in range(40):                      # backtracking: halve until the cost drops enough
+            new = a - alpha[:, None, None] * step
+            f_new, go_new, gv_new = evaluate(new)
+            bad = f_new > f - 1e-4 * alpha * slope + 1e-14 * (1.0 + np.abs(f))
+            if not bad.any():
+                break
+            alpha = np.where(bad, 0.5 * alpha, alpha)
+        a, f, gap_o, gap_v = new, f_new, go_new, gv_new
+    return a, gap_o > 0, gap_v > 0
