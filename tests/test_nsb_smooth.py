@@ -11,7 +11,7 @@ from scipy.optimize import minimize
 import formation_env as fe
 from formation_env import NSBParams
 from formation_env.control.nsb import nsb_command
-from formation_env.control.nsb_smooth import _solve, pair_difference
+from formation_env.control.nsb_smooth import _solve
 from formation_env.scenarios import THESIS_SCENARIOS
 from formation_env.sim.dynamics import step
 
@@ -79,17 +79,20 @@ def _objective(x, u0, r_o, b_o, r_v, b_v, D, params):
 @given(st.integers(0, 2 ** 31 - 1), st.integers(2, 5), st.integers(1, 3))
 def test_the_team_qp_agrees_with_a_general_minimiser(seed, N, K):
     rng = np.random.default_rng(seed)
-    params = NSBParams(obstacle_weight=float(rng.choice([10.0, 1e2, 1e3])), vehicle_weight=float(rng.choice([1.0, 10.0])))
+    params = NSBParams(obstacle_weight=float(rng.choice([10.0, 1e2, 1e3])),
+                       vehicle_weight=float(rng.choice([1.0, 10.0])))
     u0 = rng.normal(0, 2, (N, 2))
     unit = lambda x: x / np.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
     r_o = unit(rng.normal(size=(N, K, 2)))
     b_o = rng.normal(0, 2, (N, K))
     b_o[rng.random((N, K)) < 0.2] = -np.inf                       # absent obstacles
-    D = pair_difference(N)
+    I, J = np.triu_indices(N, 1)
+    D = np.zeros((N, len(I)))                                       # a @ D = a_i - a_j, written apart
+    D[I, np.arange(len(I))], D[J, np.arange(len(I))] = 1.0, -1.0
     r_v = unit(rng.normal(size=(D.shape[1], 2)))
     b_v = rng.normal(0, 2, D.shape[1])
     weight_o = np.full(K, params.obstacle_weight)
-    a, _, _ = _solve(u0[None], r_o[None], b_o[None], weight_o, r_v[None], b_v[None], D, params)
+    a, _, _ = _solve(u0[None], r_o[None], b_o[None], weight_o, r_v[None], b_v[None], (I, J), params)
     ref = minimize(_objective, u0.ravel(), args=(u0, r_o, b_o, r_v, b_v, D, params), method="BFGS",
                    options=dict(gtol=1e-10, maxiter=5000))
     assert _objective(a[0].ravel(), u0, r_o, b_o, r_v, b_v, D, params) <= ref.fun + 1e-9 * (1 + abs(ref.fun))
@@ -227,7 +230,8 @@ def test_the_default_keeps_its_promises_on_the_thesis_scenarios(thesis_runs):
     for sid, res in thesis_runs.items():
         m = res.metrics
         assert m["max_command_jump"] <= 2.0, sid                  # m/s^2 between steps, after the first second
-        if fe.get_scenario(sid).reference_policy == "nash-nsb-all":   # the leader-only figures touch, as the thesis's do
+        # the leader-only figures touch, as the thesis's do
+        if fe.get_scenario(sid).reference_policy == "nash-nsb-all":
             assert m["obstacle_collisions"] == 0 and m["vehicle_collisions"] == 0, sid
             assert m["formation_error_final"] < 0.05, sid
             assert m["min_vehicle_clearance"] + 2 * res.scenario.vehicle_radius > 0.48, sid

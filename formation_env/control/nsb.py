@@ -56,13 +56,14 @@ acceleration is at least ``min_slide`` times the nominal's inward push.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from .._validate import positive
 from ..errors import InvalidArgumentError
-from .nsb_smooth import pair_difference, smooth_command
+from .nsb_smooth import smooth_command
 
 LEVELS = ("acceleration", "thesis")
 ACTIVATIONS = ("smooth", "switched")
@@ -212,7 +213,7 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
                          safety_radius[:, None, :], params)
         pair[:, :, :K] |= near & obs_present[:, None, :]
     if V:  # each pair of vehicles once; x @ D gives x_i - x_j exactly (D holds +1, -1, 0)
-        D = pair_difference(N)
+        D = _pair_difference(N)
         near = _in_reach([x @ D for x in xp], [x @ D for x in xv], vehicle_distance, params)
         if near.any():
             I, J = np.triu_indices(N, 1)
@@ -268,6 +269,17 @@ def _in_reach(dq, dv, d, params: NSBParams) -> np.ndarray:
     rhs += d * np.sqrt(s2)
     rhs *= 1.0 + params.hysteresis
     return s2 < rhs
+
+
+@functools.lru_cache(maxsize=16)
+def _pair_difference(N: int) -> np.ndarray:
+    """(N, pairs) matrix: column (i < j) is +1 at i and -1 at j."""
+    I, J = np.triu_indices(N, 1)
+    D = np.zeros((N, len(I)))
+    D[I, np.arange(len(I))] = 1.0
+    D[J, np.arange(len(I))] = -1.0
+    D.setflags(write=False)
+    return D
 
 
 def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:

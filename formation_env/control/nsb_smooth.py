@@ -42,8 +42,6 @@ degrees). The push grows from zero with ``delta``, so it is continuous too.
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 #: the most radial acceleration a cluster's enclosing circle asks for [m/s^2]
@@ -94,20 +92,18 @@ def smooth_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, side_p
     else:
         r_o, b_o, weight_o = np.zeros((B, N, 0, m)), np.zeros((B, N, 0)), np.zeros(0)
     if V:
-        D = pair_difference(N)                                          # (N, P): x @ D = x_i - x_j
-        dq = np.einsum("bnm,np->bpm", p, D)
-        dv = np.einsum("bnm,np->bpm", v, D)
-        r_v, b_v, _ = _task(dq, dv, vehicle_distance, params)           # r^T (a_i - a_j) >= b
-        I, J = np.nonzero(D.T > 0)[1], np.nonzero(D.T < 0)[1]           # pair p = (I[p], J[p])
+        I, J = np.triu_indices(N, 1)                                    # pair p = (I[p], J[p])
+        r_v, b_v, _ = _task(p[:, I] - p[:, J], v[:, I] - v[:, J], vehicle_distance, params)   # r^T (a_i - a_j) >= b
     else:
-        D, r_v, b_v = np.zeros((N, 0)), np.zeros((B, 0, m)), np.zeros((B, 0))
+        I = J = np.zeros(0, dtype=np.intp)
+        r_v, b_v = np.zeros((B, 0, m)), np.zeros((B, 0))
     slack_o = np.einsum("bnkm,bnm->bnk", r_o, u0) - b_o
-    slack_v = np.einsum("bpm,bpm->bp", r_v, np.einsum("bnm,np->bpm", u0, D)) - b_v
+    slack_v = np.einsum("bpm,bpm->bp", r_v, u0[:, I] - u0[:, J]) - b_v
     rows = np.flatnonzero((slack_o < 0).any(axis=(1, 2)) | (slack_v < 0).any(axis=1))
     a = u0
     if rows.size:
         a = u0.copy()
-        out, on_o, on_v = _solve(u0[rows], r_o[rows], b_o[rows], weight_o, r_v[rows], b_v[rows], D, params)
+        out, on_o, on_v = _solve(u0[rows], r_o[rows], b_o[rows], weight_o, r_v[rows], b_v[rows], (I, J), params)
         a[rows] = out
         active[rows, :, :K] = on_o[..., :K] | on_o[..., K:]     # a cluster's circle: reported on its root
         if V:
@@ -116,17 +112,6 @@ def smooth_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, side_p
             pair_on[:, J, I] = on_v
             active[rows, :, K:] = pair_on
     return a, active, side
-
-
-@functools.lru_cache(maxsize=16)
-def pair_difference(N: int) -> np.ndarray:
-    """(N, pairs) matrix: column (i < j) is +1 at i and -1 at j."""
-    I, J = np.triu_indices(N, 1)
-    D = np.zeros((N, len(I)))
-    D[I, np.arange(len(I))] = 1.0
-    D[J, np.arange(len(I))] = -1.0
-    D.setflags(write=False)
-    return D
 
 
 def _push(u_nom, r_o, qd, delta, side_prev, params, tangent):
@@ -195,55 +180,72 @@ def _task(q, qd, d, params):
     return r_hat, params.k_p * (d - sigma) - params.k_d * sigma_d - centripetal, qd
 
 
-def _solve(u0, r_o, b_o, weight_o, r_v, b_v, D, params):
+def _solve(u0, r_o, b_o, weight_o, r_v, b_v, pairs, params):
     """The team QP of R batch rows by damped Newton (see the module docstring).
 
     ``u0`` (R, N, m); obstacle constraints ``r_o`` (R, N, K, m) ``>= b_o`` (R, N, K) of weights
-    ``weight_o`` (K,); vehicle
-    pairs ``r_v`` (R, P, m) ``>= b_v`` (R, P) on ``a @ D``. The objective is strongly convex and
-    piecewise quadratic: each Newton step solves one piece exactly and the backtracking keeps
-    it a descent, so the active set settles in a few steps. Returns the commands and which
+    ``weight_o`` (K,); vehicle pairs ``r_v`` (R, P, m) ``>= b_v`` (R, P) on ``a_i - a_j`` for
+    ``(i, j)`` in ``pairs`` (two index arrays). The objective is strongly convex and piecewise
+    quadratic: each Newton step solves one piece exactly and the backtracking keeps it a
+    descent, so the active set settles in a few steps. Returns the commands and which
     constraints bind at them.
     """
     R, N, m = u0.shape
+    I, J = pairs
     w_o = np.where(np.isfinite(b_o), weight_o, 0.0)
     b_o = np.where(np.isfinite(b_o), b_o, 0.0)
     w_v = params.vehicle_weight
     a = u0.copy()
 
-    def evaluate(x):
-        gap_o = np.maximum(b_o - np.einsum("rnkm,rnm->rnk", r_o, x), 0.0) * (w_o > 0)
-        gap_v = np.maximum(b_v - np.einsum("rpm,rpm->rp", r_v, np.einsum("rnm,np->rpm", x, D)), 0.0)
-        f = 0.5 * (np.sum((x - u0) ** 2, axis=(1, 2)) + np.sum(w_o * gap_o ** 2, axis=(1, 2))
+    def evaluate(x, u, ro, bo, wo, rv, bv):
+        gap_o = np.maximum(bo - np.einsum("rnkm,rnm->rnk", ro, x), 0.0) * (wo > 0)
+        gap_v = np.maximum(bv - np.einsum("rpm,rpm->rp", rv, x[:, I] - x[:, J]), 0.0)
+        f = 0.5 * (np.sum((x - u) ** 2, axis=(1, 2)) + np.sum(wo * gap_o ** 2, axis=(1, 2))
                    + w_v * np.sum(gap_v ** 2, axis=1))
         return f, gap_o, gap_v
 
-    f, gap_o, gap_v = evaluate(a)
+    f, gap_o, gap_v = evaluate(a, u0, r_o, b_o, w_o, r_v, b_v)
+    todo = np.arange(R)                          # rows not yet converged
     eye = np.eye(N * m)
     for _ in range(NEWTON_STEPS):
-        on_o, on_v = gap_o > 0, gap_v > 0
+        x, u, ro, bo, wo, rv, bv = a[todo], u0[todo], r_o[todo], b_o[todo], w_o[todo], r_v[todo], b_v[todo]
+        go, gv = gap_o[todo], gap_v[todo]
         # gradient: (a - u0) - sum_c w_c gap_c g_c
-        g = (a - u0) - np.einsum("rnk,rnkm->rnm", w_o * gap_o, r_o) \
-            - w_v * np.einsum("rp,rpm,np->rnm", gap_v, r_v, D)
-        if np.all(np.sum(g * g, axis=(1, 2)) < 1e-24 * (1.0 + np.sum(a * a, axis=(1, 2)))):
+        pull = w_v * gv[..., None] * rv                                 # (n, P, m)
+        g = (x - u) - np.einsum("rnk,rnkm->rnm", wo * go, ro)
+        np.subtract.at(g, (slice(None), I), pull)
+        np.add.at(g, (slice(None), J), pull)
+        done = np.sum(g * g, axis=(1, 2)) < 1e-24 * (1.0 + np.sum(x * x, axis=(1, 2)))
+        if done.all():
             break
-        # Hessian: I + sum_c w_c g_c g_c^T over the constraints in force
-        H = np.zeros((R, N, m, N, m))
-        Ho = np.einsum("rnk,rnki,rnkj->rnij", w_o * on_o, r_o, r_o)
-        idx = np.arange(N)
-        H[:, idx, :, idx, :] = Ho.transpose(1, 0, 2, 3)
-        if on_v.any():
-            H += w_v * np.einsum("ip,jp,rp,rpk,rpl->rikjl", D, D, on_v.astype(float), r_v, r_v)
-        H = H.reshape(R, N * m, N * m) + eye
-        step = np.linalg.solve(H, g.reshape(R, N * m, 1)).reshape(R, N, m)
+        # Hessian: I + sum_c w_c g_c g_c^T over the constraints in force; pairs enter four blocks
+        n = len(todo)
+        H = np.zeros((n, N, N, m, m))
+        Ho = np.einsum("rnk,rnki,rnkj->rnij", wo * (go > 0), ro, ro)
+        H[:, np.arange(N), np.arange(N)] = Ho
+        rr, pp = np.nonzero(gv > 0)
+        if rr.size:
+            blk = w_v * np.einsum("ri,rj->rij", rv[rr, pp], rv[rr, pp])
+            i, j = I[pp], J[pp]
+            np.add.at(H, (rr, i, i), blk)
+            np.add.at(H, (rr, j, j), blk)
+            np.add.at(H, (rr, i, j), -blk)
+            np.add.at(H, (rr, j, i), -blk)
+        H = H.transpose(0, 1, 3, 2, 4).reshape(n, N * m, N * m) + eye
+        step = np.linalg.solve(H, g.reshape(n, N * m, 1)).reshape(n, N, m)
+        step[done] = 0.0
         slope = np.sum(g * step, axis=(1, 2))
-        alpha = np.ones(R)
+        alpha = np.ones(n)
+        fo = f[todo]
         for _ in range(40):                      # backtracking: halve until the cost drops enough
-            new = a - alpha[:, None, None] * step
-            f_new, go_new, gv_new = evaluate(new)
-            bad = f_new > f - 1e-4 * alpha * slope + 1e-14 * (1.0 + np.abs(f))
+            new = x - alpha[:, None, None] * step
+            f_new, go_new, gv_new = evaluate(new, u, ro, bo, wo, rv, bv)
+            bad = f_new > fo - 1e-4 * alpha * slope + 1e-14 * (1.0 + np.abs(fo))
             if not bad.any():
                 break
             alpha = np.where(bad, 0.5 * alpha, alpha)
-        a, f, gap_o, gap_v = new, f_new, go_new, gv_new
+        a[todo], f[todo], gap_o[todo], gap_v[todo] = new, f_new, go_new, gv_new
+        todo = todo[~done]
+        if todo.size == 0:
+            break
     return a, gap_o > 0, gap_v > 0
