@@ -174,13 +174,34 @@ def test_without_the_enclosing_circle_the_wedge_holds_the_vehicle():
     assert np.linalg.norm(end - (10, 0)) > 5
 
 
+def test_a_gap_narrower_than_cluster_gap_is_gone_round_not_through():
+    # safety circles 0.3 m apart across the path: too narrow for a formation, so round both
+    def crossing(params):
+        p, v = np.array([[[0.0, 0.0]]]), np.zeros((1, 1, 2))
+        obs = np.array([[[5.0, 1.35], [5.0, -1.35]]])
+        act, side, ys = np.zeros((1, 1, 2), bool), np.zeros((1, 1, 2)), []
+        for _ in range(800):
+            u = 1.0 * (np.array([10.0, 0.0]) - p) - 2.0 * v
+            a, act, side = nsb_command(p, v, u, obs, np.zeros_like(obs), np.ones((1, 2), bool),
+                                       np.full((1, 2), 1.2), act, side, params)
+            if abs(p[0, 0, 0] - 5.0) < 0.1:
+                ys.append(abs(p[0, 0, 1]))
+            p, v = step(p, v, a, 0.05)
+        return min(ys), np.linalg.norm(p[0, 0] - (10, 0))
+
+    around, end = crossing(P)
+    assert around > 1.35 + 1.2 - 0.01 and end < 0.1        # outside both circles where it passes
+    through, _ = crossing(NSBParams(cluster_gap=0.0))
+    assert through < 0.15                                   # with no slack it takes the gap
+
+
 def test_clusters_chain_and_their_circle_encloses_every_member():
     from formation_env.control.nsb_smooth import _clusters
     # 0-1 overlap, 1-2 overlap, 3 alone far away, 4 absent
     obs = np.array([[[0.0, 0.0], [1.5, 0.0], [3.0, 0.5], [20.0, 0.0], [1.0, 1.0]]])
     d = np.array([[1.0, 1.0, 1.0, 1.0, 1.0]])
     present = np.array([[True, True, True, True, False]])
-    centre, _, radius, root, member = _clusters(obs, np.zeros_like(obs), d, present)
+    centre, _, radius, root, member = _clusters(obs, np.zeros_like(obs), d, present)   # no slack
     assert member[0].tolist() == [True, True, True, False, False]
     assert root[0].tolist() == [True, False, False, False, False]
     reach = np.linalg.norm(obs[0, :3] - centre[0, 0], axis=1) + 1.0
@@ -212,7 +233,7 @@ def test_two_vehicles_head_on_keep_their_distance_and_share_the_work():
 
 
 def test_bad_weights_are_refused():
-    for kw in (dict(obstacle_weight=0.0), dict(vehicle_weight=-1.0), dict(activation="soft")):
+    for kw in (dict(obstacle_weight=0.0), dict(vehicle_weight=-1.0), dict(activation="soft"), dict(cluster_gap=-0.1)):
         with pytest.raises(ValueError, match=next(iter(kw))):
             NSBParams(**kw)
 

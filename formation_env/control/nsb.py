@@ -104,6 +104,10 @@ class NSBParams:
         Smooth layer: where safety circles overlap, add the circle enclosing the cluster as a
         constraint of weight ``vehicle_weight`` and push round it instead of round its members,
         so that no vehicle is held in the wedge between two of them.
+    cluster_gap : float
+        Smooth layer: safety circles less than this apart [m] count as overlapping, so the
+        team goes round them as one instead of squeezing into the gap (none of a formation's
+        vehicles fits a gap much narrower than their spacing).
     level : {"acceleration", "thesis"}
         ``"acceleration"``: the task at acceleration level (the module docstring).
         ``"thesis"``: the thesis's eq. 36 read literally, its velocity-level task output
@@ -121,6 +125,7 @@ class NSBParams:
     activation: str = "smooth"
     obstacle_weight: float = 1e4
     enclose_clusters: bool = True
+    cluster_gap: float = 0.5
     vehicle_weight: float = 1e2
 
     def __post_init__(self) -> None:
@@ -128,6 +133,7 @@ class NSBParams:
             positive(name, getattr(self, name))
         positive("hysteresis", self.hysteresis, allow_zero=True)
         positive("min_slide", self.min_slide, allow_zero=True)
+        positive("cluster_gap", self.cluster_gap, allow_zero=True)
         if self.lookahead is not None:
             positive("lookahead", self.lookahead, allow_zero=True)
         if not isinstance(self.enclose_clusters, (bool, np.bool_)):

@@ -66,7 +66,7 @@ def smooth_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, side_p
     u0 = u_nom.copy()
     if K:
         # the real obstacles, then one enclosing circle per cluster of overlapping safety circles
-        env_c, env_v, env_d, root, member = _clusters(obs_p, obs_v, safety_radius, obs_present)
+        env_c, env_v, env_d, root, member = _clusters(obs_p, obs_v, safety_radius, obs_present, params.cluster_gap)
         if not params.enclose_clusters:
             root, member = np.zeros_like(root), np.zeros_like(member)
         centres = np.concatenate([obs_p, env_c], axis=1)                # (B, 2K, m)
@@ -127,8 +127,10 @@ def _push(u_nom, r_o, qd, delta, side_prev, params, tangent):
     return np.einsum("bnt,bntm->bnm", push, t), sense
 
 
-def _clusters(obs_p, obs_v, d, present):
+def _clusters(obs_p, obs_v, d, present, slack=0.0):
     """The circle enclosing each cluster of present obstacles whose safety circles overlap.
+
+    Circles less than ``slack`` apart count as overlapping (a gap no formation passes).
 
     Returns, per obstacle slot (B, K): the enclosing circle's centre and velocity (B, K, m)
     and radius, whether the slot is the root of a cluster of two or more (its lowest index;
@@ -141,7 +143,7 @@ def _clusters(obs_p, obs_v, d, present):
     B, K, m = obs_p.shape
     both = present[:, :, None] & present[:, None, :]
     gap = np.linalg.norm(obs_p[:, :, None] - obs_p[:, None], axis=-1)
-    linked = ((gap < d[:, :, None] + d[:, None, :]) & both) | np.eye(K, dtype=bool)
+    linked = ((gap < d[:, :, None] + d[:, None, :] + slack) & both) | np.eye(K, dtype=bool)
     for _ in range(K):
         for _ in range(max(1, int(np.ceil(np.log2(max(K, 2)))))):  # transitive closure by squaring
             linked = (linked.astype(np.int32) @ linked.astype(np.int32)) > 0
@@ -154,7 +156,8 @@ def _clusters(obs_p, obs_v, d, present):
         # obstacle j's circle (or its cluster's) overlapping the enclosing circle of k's cluster
         r_j = np.where(grouped, radius, d)
         c_j = np.where(grouped[..., None], centre, obs_p)
-        touch = np.linalg.norm(c_j[:, :, None] - centre[:, None], axis=-1) < r_j[:, :, None] + radius[:, None, :]
+        apart = np.linalg.norm(c_j[:, :, None] - centre[:, None], axis=-1)
+        touch = apart < r_j[:, :, None] + radius[:, None, :] + slack
         touch &= both & grouped[:, None, :]
         grown = linked | touch | np.swapaxes(touch, 1, 2)
         if np.array_equal(grown, linked):
