@@ -5,7 +5,7 @@
 For thesis Figs. 7.2 (d = 3r) and 7.5 (d = r): the return law's natural frequency
 omega = sqrt(leader_return_stiffness) and whether the shaped reference's acceleration is fed
 forward to every vehicle. Prints a Markdown table: contacts, which vehicles touch, formation
-error, leader tracking error.
+error, leader tracking error; then Fig. 7.2 with smaller obstacles (the thesis's caveat).
 """
 
 from __future__ import annotations
@@ -41,6 +41,14 @@ def main() -> None:
             print(f"| {sid} ({preset}) | {omega:.2f} | {'on' if broadcast else 'off'} | {m['vehicles_in_contact']} | "
                   f"{who} | {m['formation_error_rms']:.3f} | {m['tracking_error_peak']:.2f} | "
                   f"{m['max_command_jump']:.2f} |")
+    # the thesis's caveat: d = 3r clears the back rows only if the obstacle is large against the spacing
+    print("\n| Fig. 7.2's obstacle radius r [m] (d = 3r) | least clearance [m] | vehicles in contact |")
+    print("|---:|---:|---:|")
+    sc0 = fe.get_scenario("Formation-StaticObstacleLeader-v0")
+    for r in (1.5, 1.0, 0.75):
+        sc = dataclasses.replace(sc0, obstacles=(dataclasses.replace(sc0.obstacles[0], radius=r),))
+        m = fe.simulate(sc, fe.make_policy("nash-nsb-leader-3r", sc), seed=0).metrics
+        print(f"| {r:g} | {m['min_obstacle_clearance']:.3f} | {m['vehicles_in_contact']} |")
 
 
 if __name__ == "__main__":

@@ -44,7 +44,7 @@ def _share(group, test) -> str:
 def table(rows: list[dict], scenarios: list[str]) -> str:
     out = ["| policy | scenario | episodes | contact-free | with an obstacle contact | with a vehicle contact | "
            "recovered (final formation < 5 cm) | max jump [m/s²] (median / max) | episodes with a re-activation "
-           "within 1 s |", "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+           "within 1 s | closest centres of two vehicles [m] |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for p in POLICIES:
         for sid in scenarios + ["all of them"]:
             g = [r for r in rows if r["policy"] == p and (sid == "all of them" or r["scenario"] == sid)]
@@ -57,8 +57,9 @@ def table(rows: list[dict], scenarios: list[str]) -> str:
             recovered = _share(g, lambda r: r["formation_error_final"] < 0.05)
             chatter = _share(g, lambda r: r["reactivations"] > 0)
             jumps = [r["max_command_jump"] for r in g]
+            closest = min(r["min_vehicle_clearance"] for r in g) + 2 * fe.get_scenario(g[0]["scenario"]).vehicle_radius
             out.append(f"| {p} | {sid} | {n} | {free} | {hit_obs} | {hit_veh} | {recovered} | "
-                       f"{np.median(jumps):.2f} / {max(jumps):.2f} | {chatter} |")
+                       f"{np.median(jumps):.2f} / {max(jumps):.2f} | {chatter} | {closest:.3f} |")
     return "\n".join(out)
 
 

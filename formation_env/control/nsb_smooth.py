@@ -24,12 +24,14 @@ nominal's, its projection onto the task's null space. What changes against the s
 is when a task is in charge: exactly while the nominal would break its constraint, with no
 activation circle and no hysteresis band. The objective is strongly convex and its data are
 smooth in the state, so its minimiser is a Lipschitz function of the state: the command cannot
-jump when a task takes charge or lets go, and there is nothing to chatter.
+jump when a task takes charge or lets go. (Constraints still come into force and leave it; the
+command stays continuous through that. Where the state itself jumps, an obstacle appearing or
+a cluster below forming, the command does too.)
 
 **One QP for the team.** A constraint between two vehicles is met by whichever of them can
 move: a vehicle pinned against an obstacle leaves the whole pair's share to the other one.
 Split in fixed halves, the pinned vehicle would face two nearly opposite constraints whose
-compromise lies far away, a command of many m/s^2 that flips sign from step to step.
+compromise lies far away.
 
 **Head-on deadlock.** Where the nominal points straight at an obstacle its tangential part
 vanishes and the vehicle would stop on the circle. Each real obstacle whose constraint the
@@ -38,6 +40,13 @@ to the command the QP starts from, on a side kept while ``delta > 0`` (chosen wh
 positive: the side the vehicle already passes on, so that vehicles on the same side of an
 obstacle go round it the same way; else the side of the nominal's tangential part; else +90
 degrees). The push grows from zero with ``delta``, so it is continuous too.
+
+**Clusters.** A vehicle driven into the wedge between two overlapping safety circles, or into
+a gap narrower than ``cluster_gap`` between two, would stay there: no local law leaves such a
+pocket. Each cluster of circles that overlap (transitively, and counting a circle that
+overlaps a cluster's enclosing circle) adds the circle enclosing it as a constraint of weight
+``vehicle_weight``, asking at most ``ENCLOSING_PULL`` of a vehicle already inside it, and the
+push goes round that circle instead of round its members.
 """
 
 from __future__ import annotations
