@@ -1,0 +1,78 @@
+"""The tables of docs/results.md from the suite's rows, duplicated scenarios counted once.
+
+    .venv/bin/python scripts/results_tables.py [--rows docs/results/episodes.jsonl]
+
+The three ``Formation-StaticObstacle*`` IDs differ only in the reference's own avoidance mode,
+which the suite's explicit policies override: for every policy here they are one task, so only
+``Formation-StaticObstacle-v0`` is counted. Prints two Markdown tables: every policy over all
+(distinct) scenarios, and the reference against each other policy paired on shared
+(scenario, seed) episodes (mean difference of Σ J_i with the 95% interval over those pairs).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from formation_env.suite.evaluate import ci95, read_rows
+
+SAME_TASK = ("Formation-StaticObstacleLeader-v0", "Formation-StaticObstacleLeaderTight-v0")
+REFERENCE = "nash-nsb-all"
+
+
+def _fmt(mean: float, half: float) -> str:
+    return f"{mean:.3g} ± {half:.2g}"
+
+
+def overall(rows: list[dict], policies: list[str]) -> str:
+    out = ["| policy | episodes | contact-free | obstacle contacts | vehicle contacts | formation RMS [m] | "
+           "final formation [m] | Σ J_i | max jump [m/s²] (median / max) | reactivations (mean) |",
+           "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for p in policies:
+        g = [r for r in rows if r["policy"] == p]
+        free = np.mean([r["obstacle_collisions"] == 0 and r["vehicle_collisions"] == 0 for r in g])
+        jumps = [r["max_command_jump"] for r in g]
+        out.append(f"| {p} | {len(g)} | {100 * free:.0f}% | {_fmt(*ci95([r['obstacle_collisions'] for r in g]))} | "
+                   f"{_fmt(*ci95([r['vehicle_collisions'] for r in g]))} | "
+                   f"{_fmt(*ci95([r['formation_error_rms'] for r in g]))} | "
+                   f"{_fmt(*ci95([r['formation_error_final'] for r in g]))} | "
+                   f"{_fmt(*ci95([r['cost_total'] for r in g]))} | "
+                   f"{np.median(jumps):.2f} / {max(jumps):.2f} | {np.mean([r['reactivations'] for r in g]):.2f} |")
+    return "\n".join(out)
+
+
+def paired(rows: list[dict], policies: list[str]) -> str:
+    by = {(r["policy"], r["scenario"], r["seed"]): r for r in rows}
+    keys = sorted({(r["scenario"], r["seed"]) for r in rows if r["policy"] == REFERENCE})
+    out = [f"| policy | pairs | Σ J_i − {REFERENCE}'s (mean ± 95% CI over pairs) | both contact-free | "
+           f"only {REFERENCE} contact-free | only the other contact-free |", "|---|---:|---:|---:|---:|---:|"]
+    for p in policies:
+        if p == REFERENCE:
+            continue
+        pairs = [(by[(REFERENCE, *k)], by[(p, *k)]) for k in keys if (p, *k) in by]
+        diff = [b["cost_total"] - a["cost_total"] for a, b in pairs]
+        clean = lambda r: r["obstacle_collisions"] + r["vehicle_collisions"] == 0  # noqa: E731
+        free = [(clean(a), clean(b)) for a, b in pairs]
+        out.append(f"| {p} | {len(pairs)} | {_fmt(*ci95(diff))} | {sum(x and y for x, y in free)} | "
+                   f"{sum(x and not y for x, y in free)} | {sum(y and not x for x, y in free)} |")
+    return "\n".join(out)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rows", default="docs/results/episodes.jsonl")
+    args = ap.parse_args()
+    rows = [r for r in read_rows(args.rows) if r["scenario"] not in SAME_TASK]
+    policies = list(dict.fromkeys(r["policy"] for r in rows))
+    n_sc = len({r["scenario"] for r in rows})
+    print(f"{len(rows)} episodes: {len(policies)} policies × {n_sc} distinct scenarios × their seeds; "
+          "mean ± 95% CI half width (Student t) over episodes.\n")
+    print(overall(rows, policies))
+    print(f"\nPaired on the same (scenario, seed) episodes, against {REFERENCE}:\n")
+    print(paired(rows, policies))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
