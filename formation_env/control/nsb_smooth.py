@@ -151,31 +151,52 @@ def _clusters(obs_p, obs_v, d, present, slack=0.0):
     """
     B, K, m = obs_p.shape
     both = present[:, :, None] & present[:, None, :]
-    gap = np.linalg.norm(obs_p[:, :, None] - obs_p[:, None], axis=-1)
+    diff = obs_p[:, :, None] - obs_p[:, None]
+    gap = np.sqrt(np.sum(diff * diff, axis=-1))
     linked = ((gap < d[:, :, None] + d[:, None, :] + slack) & both) | np.eye(K, dtype=bool)
+    centre, vel, radius = obs_p.copy(), obs_v.copy(), d.copy()
+    root, member = np.zeros((B, K), bool), np.zeros((B, K), bool)
+    rows = np.flatnonzero(linked.sum(axis=(1, 2)) > K)                # rows with any cluster at all
+    if rows.size:
+        c, r, lk = _grow(obs_p[rows], d[rows], linked[rows], both[rows], slack)
+        size = lk.sum(axis=-1)
+        member[rows] = present[rows] & (size >= 2)
+        root[rows] = member[rows] & (np.argmax(lk, axis=-1) == np.arange(K))
+        centre[rows], radius[rows] = c, r
+        vel[rows] = np.einsum("bkj,bjm->bkm", lk.astype(float), obs_v[rows]) / size[..., None]
+    return centre, vel, radius, root, member
+
+
+def _grow(obs_p, d, linked, both, slack):
+    """Clusters grown to their closure (see ``_clusters``): centres, radii and links."""
+    K = obs_p.shape[1]
+
+    def dist(x, y):
+        delta = x - y
+        return np.sqrt(np.sum(delta * delta, axis=-1))
+
     for _ in range(K):
         for _ in range(max(1, int(np.ceil(np.log2(max(K, 2)))))):  # transitive closure by squaring
-            linked = (linked.astype(np.int32) @ linked.astype(np.int32)) > 0
-        size = linked.sum(axis=-1)
+            wider = linked.astype(np.float32)                      # (float: BLAS; integer matmul is not)
+            grown = (wider @ wider) > 0
+            if np.array_equal(grown, linked):
+                break
+            linked = grown
         w = linked * d[:, None, :]
         centre = np.einsum("bkj,bjm->bkm", w, obs_p) / np.sum(w, axis=-1, keepdims=True)
-        reach = np.linalg.norm(obs_p[:, None] - centre[:, :, None], axis=-1) + d[:, None, :]   # (B, K, K)
+        reach = dist(obs_p[:, None], centre[:, :, None]) + d[:, None, :]                 # (B, K, K)
         radius = np.where(linked, reach, 0.0).max(axis=-1)
-        grouped = size >= 2
+        grouped = linked.sum(axis=-1) >= 2
         # obstacle j's circle (or its cluster's) overlapping the enclosing circle of k's cluster
         r_j = np.where(grouped, radius, d)
         c_j = np.where(grouped[..., None], centre, obs_p)
-        apart = np.linalg.norm(c_j[:, :, None] - centre[:, None], axis=-1)
-        touch = apart < r_j[:, :, None] + radius[:, None, :] + slack
+        touch = dist(c_j[:, :, None], centre[:, None]) < r_j[:, :, None] + radius[:, None, :] + slack
         touch &= both & grouped[:, None, :]
         grown = linked | touch | np.swapaxes(touch, 1, 2)
         if np.array_equal(grown, linked):
             break
         linked = grown
-    member = present & grouped
-    root = member & (np.argmax(linked, axis=-1) == np.arange(K))
-    vel = np.einsum("bkj,bjm->bkm", linked.astype(float), obs_v) / size[..., None]
-    return centre, vel, radius, root, member
+    return centre, radius, linked
 
 
 def _task(q, qd, d, params):
