@@ -29,8 +29,12 @@ def _median_time(fn, repeats: int, calls: int = 1) -> float:
     return statistics.median(out)
 
 
-def step_times(scenario, B: int, repeats: int) -> tuple[float, float]:
-    """Seconds per vector-env step at batch B: random actions, and reference in the loop.
+SWITCHED = fe.NashNSBParams(nsb=fe.NSBParams(activation="switched"))
+
+
+def step_times(scenario, B: int, repeats: int) -> tuple[float, float, float]:
+    """Seconds per vector-env step at batch B: random actions, the reference in the loop, and
+    the reference with release 0.1's switched layer in the loop (the peer of the same run).
 
     Each on its own env from a fresh reset (a swarm scattered by random actions would
     keep the reference busy avoiding collisions).
@@ -40,15 +44,18 @@ def step_times(scenario, B: int, repeats: int) -> tuple[float, float]:
     envs.reset(seed=0)
     act = np.random.default_rng(0).uniform(-1, 1, (B, f.n_vehicles, f.dim)).astype(np.float32)
     random = _median_time(lambda: envs.step(act), repeats, 20)
-    envs = fe.FormationVectorEnv(B, scenario=scenario, reference_info=False)
-    obs, _ = envs.reset(seed=0)
-    policy = fe.NashNSBBCPolicy(scenario)
-    box = [obs]
+    out = [random]
+    for params in (None, SWITCHED):
+        envs = fe.FormationVectorEnv(B, scenario=scenario, reference_info=False)
+        obs, _ = envs.reset(seed=0)
+        policy = fe.NashNSBBCPolicy(scenario, params=params)
+        box = [obs]
 
-    def ref_step():
-        box[0] = envs.step(policy(box[0]))[0]
+        def ref_step(envs=envs, policy=policy, box=box):
+            box[0] = envs.step(policy(box[0]))[0]
 
-    return random, _median_time(ref_step, repeats, 20)
+        out.append(_median_time(ref_step, repeats, 20))
+    return tuple(out)
 
 
 def main() -> None:
@@ -66,20 +73,20 @@ def main() -> None:
         t = _median_time(lambda game=game: game.solve(use_cache=False), reps)
         print(f"| {rows} | {game.n_players} | {t:.3f} | {game.solve().cond_F:.1e} |")
 
-    print(f"\n| vehicles (1 obstacle) | step, random [ms] | step + reference [ms] | B = {args.batch} |\n"
-          "|---:|---:|---:|---|")
+    print(f"\n| vehicles (1 obstacle) | step, random [ms] | step + reference [ms] | step + switched layer [ms] | "
+          f"B = {args.batch} |\n|---:|---:|---:|---:|---|")
     for rows in [r for r in (2, 3, 4, 6, 8, 10) if r <= max(args.rows)]:
         sc = fe.get_scenario(base.id, formation=fe.triangle(rows))
-        r, ref = step_times(sc, args.batch, args.repeats)
-        print(f"| {sc.formation.n_vehicles} | {1e3 * r:.2f} | {1e3 * ref:.2f} | |")
+        r, ref, sw = step_times(sc, args.batch, args.repeats)
+        print(f"| {sc.formation.n_vehicles} | {1e3 * r:.2f} | {1e3 * ref:.2f} | {1e3 * sw:.2f} | |")
 
-    print(f"\n| obstacles (10 vehicles) | step, random [ms] | step + reference [ms] | B = {args.batch} |\n"
-          "|---:|---:|---:|---|")
+    print(f"\n| obstacles (10 vehicles) | step, random [ms] | step + reference [ms] | step + switched layer [ms] | "
+          f"B = {args.batch} |\n|---:|---:|---:|---:|---|")
     for K in (0, 1, 4, 16, 64):
         obs = tuple(fe.Obstacle((8.0 + 2.0 * k, (-1) ** k * 2.5), 0.3, (-0.2, 0.0)) for k in range(K))
         sc = fe.get_scenario(base.id, obstacles=obs)
-        r, ref = step_times(sc, args.batch, args.repeats)
-        print(f"| {K} | {1e3 * r:.2f} | {1e3 * ref:.2f} | |")
+        r, ref, sw = step_times(sc, args.batch, args.repeats)
+        print(f"| {K} | {1e3 * r:.2f} | {1e3 * ref:.2f} | {1e3 * sw:.2f} | |")
 
 
 if __name__ == "__main__":
