@@ -157,3 +157,25 @@ def test_rows_are_plain_json(tmp_path):
     line = (tmp_path / "episodes.jsonl").read_text().splitlines()[0]
     row = json.loads(line)
     assert row["min_obstacle_clearance"] == math.inf     # written as Infinity: nothing there
+
+
+def test_a_resume_refuses_a_label_whose_policy_changed_its_settings(tmp_path):
+    out = tmp_path / "suite"
+    ref = fe.NASH_NSB_PRESETS["nash-nsb-all"]
+    switched = dict(ref=lambda sc, seed: fe.NashNSBBCPolicy(sc, params=ref, nsb=fe.NSBParams(activation="switched")))
+    rows = evaluate(switched, TINY[:1], [0], out, figures=False, progress=False)
+    assert "activation='switched'" in rows[0]["policy_settings"]
+    # the same label, now the smooth default: the old rows must not be taken for it
+    smooth = dict(ref=lambda sc, seed: fe.NashNSBBCPolicy(sc, params=ref))
+    with pytest.raises(ValueError, match="other settings") as err:
+        evaluate(smooth, TINY[:1], [0, 1], out, figures=False, progress=False)
+    assert "then:" in str(err.value) and "activation='smooth'" in str(err.value)
+    assert len(read_rows(out / "episodes.jsonl")) == 1                   # nothing was added
+    # the same settings resume, and rows of older suites (no settings recorded) are taken as they are
+    assert len(evaluate(switched, TINY[:1], [0, 1], out, figures=False, progress=False)) == 2
+    legacy = tmp_path / "legacy"
+    evaluate(["zero"], TINY[:1], [0], legacy, figures=False, progress=False)
+    path = legacy / "episodes.jsonl"
+    path.write_text("".join(json.dumps({k: v for k, v in r.items() if k != "policy_settings"}) + "\n"
+                            for r in read_rows(path)))
+    assert len(evaluate(["zero"], TINY[:1], [0, 1], legacy, figures=False, progress=False)) == 2

@@ -10,8 +10,10 @@ Output in ``out/``:
 * ``episodes.jsonl``: one JSON object per episode, appended and flushed as soon as it is
   done (an interrupted run resumes where it stopped; a torn last line is dropped): the
   metrics of :mod:`formation_env.sim.metrics`, each player's game cost ``player_costs`` (J_i)
-  and their sum ``cost_total``, and ``policy_ms_per_step`` (median wall time of one policy
-  call). ``Infinity`` stands for "never" (recovery) and "nothing there" (clearances).
+  and their sum ``cost_total``, ``policy_ms_per_step`` (median wall time of one policy
+  call) and ``policy_settings`` (the policy's class and settings, :func:`policy_settings`).
+  ``Infinity`` stands for "never" (recovery) and "nothing there" (clearances). A resumed run
+  refuses a folder whose rows were made by a policy of the same label with other settings.
 * ``suite.json``: the perturbation ranges; a resumed run must use the same.
 * ``summary.md``: means with 95% confidence intervals (Student t) per scenario and policy,
   and over all scenarios; the wall times in a separate table (they depend on the machine).
@@ -92,8 +94,19 @@ class Perturbation:
                                    init_noise=max(scenario.init_noise, self.position))
 
 
-def _row(policy: str, scenario: str, seed: int, res: SimulationResult) -> dict:
-    row = {"policy": policy, "scenario": scenario, "seed": int(seed)}
+def policy_settings(policy) -> str:
+    """What a suite row records of the policy that made it: its class and its settings.
+
+    A policy's ``params`` (e.g. :class:`~formation_env.NashNSBParams`) when it has them, else
+    its name; two policies with the same text act alike as far as the suite can tell.
+    """
+    kind = f"{type(policy).__module__}.{type(policy).__qualname__}"
+    params = getattr(policy, "params", None)
+    return f"{kind}({params!r})" if params is not None else f"{kind}[{getattr(policy, 'name', '')}]"
+
+
+def _row(policy: str, scenario: str, seed: int, res: SimulationResult, settings: str) -> dict:
+    row = {"policy": policy, "scenario": scenario, "seed": int(seed), "policy_settings": settings}
     row.update({k: (v if isinstance(v, int) else float(v)) for k, v in res.metrics.items()})
     row["player_costs"] = [float(x) for x in res.player_costs]
     row["cost_total"] = float(np.sum(res.player_costs))
@@ -106,8 +119,9 @@ def run_episode(name: str, factory: Callable, scenario_id: str, seed: int,
                 perturbation: Perturbation) -> tuple[dict, SimulationResult]:
     """One episode: the JSONL row and the recorded run."""
     sc = perturbation.apply(get_scenario(scenario_id), seed)
-    res = simulate(sc, factory(sc, seed), seed=int(seed))
-    return _row(name, scenario_id, seed, res), res
+    policy = factory(sc, seed)
+    res = simulate(sc, policy, seed=int(seed))
+    return _row(name, scenario_id, seed, res, policy_settings(policy)), res
 
 
 def read_rows(path) -> list[dict]:
@@ -200,6 +214,7 @@ def evaluate(policies: Sequence[str] | Mapping[str, Callable], scenarios: Sequen
     path = out / "episodes.jsonl"
     done = {(r["policy"], r["scenario"], r["seed"]): r for r in read_rows(path)}
     _rewrite_if_torn(path, list(done.values()))
+    _check_settings(policies, done, perturbation, path)
     todo = [(p, s, int(k)) for s in scenarios for p in policies for k in seeds if (p, s, int(k)) not in done]
     with Progress(len(todo), "evaluating", enabled=progress) as bar, path.open("a") as fh:
         for name, sid, seed in todo:
@@ -214,6 +229,25 @@ def evaluate(policies: Sequence[str] | Mapping[str, Callable], scenarios: Sequen
     if figures:
         _figures(policies, scenarios, int(seeds[0]), perturbation, rows, out / "figures", progress)
     return rows
+
+
+def _check_settings(policies: Mapping[str, Callable], done: dict, perturbation: Perturbation, path: Path) -> None:
+    """Refuse to resume where a label's rows were made by a policy with other settings.
+
+    Each label's policy is built once, for the scenario and seed of one of its rows, and its
+    :func:`policy_settings` compared with that row's (rows of older suites carry none: taken
+    as they are).
+    """
+    for name, factory in policies.items():
+        row = next((r for (p, _, _), r in done.items() if p == name and "policy_settings" in r), None)
+        if row is None:
+            continue
+        sc = perturbation.apply(get_scenario(row["scenario"]), row["seed"])
+        now = policy_settings(factory(sc, row["seed"]))
+        if now != row["policy_settings"]:
+            raise InvalidArgumentError(
+                f"{path} holds episodes of {name!r} made with other settings:\n  then: {row['policy_settings']}\n"
+                f"  now:  {now}\nUse another --out, another label, or remove that policy's rows.")
 
 
 def _rewrite_if_torn(path: Path, rows: list[dict]) -> None:
