@@ -53,6 +53,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..sim.geometry import norm, sq_norm
+
 #: the most radial acceleration a cluster's enclosing circle asks for [m/s^2]
 ENCLOSING_PULL = 1.0
 #: Newton steps at most (the active set of a few constraints settles in two to five)
@@ -60,7 +62,7 @@ NEWTON_STEPS = 50
 
 
 def smooth_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, side_prev, params, *,
-                   vehicle_distance: float | None = None, tangent=None):
+                   vehicle_distance: float | None, tangent):
     """The smooth layer's commands of every vehicle, batched (arguments as ``nsb_command``).
 
     ``tangent(r_hat, u)`` gives unit tangents (the switched layer's ``_tangent``). Returns
@@ -74,31 +76,37 @@ def smooth_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, side_p
     side = np.zeros((B, N, K + V))
     u0 = u_nom.copy()
     if K:
-        # the real obstacles, then one enclosing circle per cluster of overlapping safety circles
-        env_c, env_v, env_d, root, member = _clusters(obs_p, obs_v, safety_radius, obs_present, params.cluster_gap)
-        if not params.enclose_clusters:
-            root, member = np.zeros_like(root), np.zeros_like(member)
-        centres = np.concatenate([obs_p, env_c], axis=1)                # (B, 2K, m)
-        r_o, b_o, qd = _task(p[:, :, None, :] - centres[:, None],
-                             v[:, :, None, :] - np.concatenate([obs_v, env_v], axis=1)[:, None],
-                             np.concatenate([safety_radius, env_d], axis=1)[:, None, :], params)
-        there = np.concatenate([obs_present, root], axis=1)
-        b_o = np.where(there[:, None, :], b_o, -np.inf)                 # (B, N, 2K): r^T a_i >= b
+        # the real obstacles, then (in batches where some cluster exists) one enclosing circle per
+        # cluster of overlapping safety circles, in the slot of its root obstacle
+        if params.enclose_clusters:
+            env_c, env_v, env_d, root, member = _clusters(obs_p, obs_v, safety_radius, obs_present,
+                                                          params.cluster_gap)
+        else:
+            root = member = np.zeros((B, K), bool)
+        E = K if root.any() else 0
+        centres, velocities, radii, there = obs_p, obs_v, safety_radius, obs_present
+        if E:
+            centres, velocities = np.concatenate([obs_p, env_c], axis=1), np.concatenate([obs_v, env_v], axis=1)
+            radii, there = np.concatenate([safety_radius, env_d], axis=1), np.concatenate([obs_present, root], axis=1)
+        r_o, b_o, qd = _task(p[:, :, None, :] - centres[:, None], v[:, :, None, :] - velocities[:, None],
+                             radii[:, None, :], params)
+        b_o = np.where(there[:, None, :], b_o, -np.inf)                 # (B, N, K + E): r^T a_i >= b
         # a vehicle already inside a cluster's circle when it forms (a moving or appearing obstacle
         # closing a gap) is led out of it gently, not thrown out
         b_o[:, :, K:] = np.minimum(b_o[:, :, K:], ENCLOSING_PULL)
-        weight_o = np.concatenate([np.full(K, params.obstacle_weight), np.full(K, params.vehicle_weight)])
+        weight_o = np.concatenate([np.full(K, params.obstacle_weight), np.full(E, params.vehicle_weight)])
         delta = b_o - np.einsum("bnkm,bnm->bnk", r_o, u_nom)
         # the push goes round a lone obstacle or round a cluster's enclosing circle, never round a
         # member of a cluster (the wedge between two members is where it would trap the vehicle)
-        delta = np.where(np.concatenate([~member, np.ones_like(member)], axis=1)[:, None, :], delta, 0.0)
+        delta[:, :, :K] = np.where(member[:, None, :], 0.0, delta[:, :, :K])
         if (delta > 0).any() and params.min_slide > 0 and m > 1:
             # a cluster's kept side lives in its root obstacle's slot (members keep none)
-            kept = np.concatenate([side_prev[:, :, :K], side_prev[:, :, :K]], axis=2)
+            kept = np.concatenate([side_prev[:, :, :K], side_prev[:, :, :E]], axis=2)
             push, sense = _push(u_nom, r_o, qd, delta, kept, params, tangent)
             u0 = u0 + push
-            side[:, :, :K] = np.where(member[:, None, :], sense[:, :, K:], sense[:, :, :K])
+            side[:, :, :K] = np.where(member[:, None, :], sense[:, :, K:], sense[:, :, :K]) if E else sense
     else:
+        E = 0
         r_o, b_o, weight_o = np.zeros((B, N, 0, m)), np.zeros((B, N, 0)), np.zeros(0)
     if V:
         I, J = np.triu_indices(N, 1)                                    # pair p = (I[p], J[p])
@@ -114,7 +122,9 @@ def smooth_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, side_p
         a = u0.copy()
         out, on_o, on_v = _solve(u0[rows], r_o[rows], b_o[rows], weight_o, r_v[rows], b_v[rows], (I, J), params)
         a[rows] = out
-        active[rows, :, :K] = on_o[..., :K] | on_o[..., K:]     # a cluster's circle: reported on its root
+        active[rows, :, :K] = on_o[..., :K]
+        if E:
+            active[rows, :, :K] |= on_o[..., K:]                 # a cluster's circle: reported on its root
         if V:
             pair_on = np.zeros((rows.size, N, N), bool)
             pair_on[:, I, J] = on_v
@@ -151,8 +161,7 @@ def _clusters(obs_p, obs_v, d, present, slack=0.0):
     """
     B, K, m = obs_p.shape
     both = present[:, :, None] & present[:, None, :]
-    diff = obs_p[:, :, None] - obs_p[:, None]
-    gap = np.sqrt(np.sum(diff * diff, axis=-1))
+    gap = norm(obs_p[:, :, None] - obs_p[:, None])
     linked = ((gap < d[:, :, None] + d[:, None, :] + slack) & both) | np.eye(K, dtype=bool)
     centre, vel, radius = obs_p.copy(), obs_v.copy(), d.copy()
     root, member = np.zeros((B, K), bool), np.zeros((B, K), bool)
@@ -171,10 +180,6 @@ def _grow(obs_p, d, linked, both, slack):
     """Clusters grown to their closure (see ``_clusters``): centres, radii and links."""
     K = obs_p.shape[1]
 
-    def dist(x, y):
-        delta = x - y
-        return np.sqrt(np.sum(delta * delta, axis=-1))
-
     for _ in range(K):
         for _ in range(max(1, int(np.ceil(np.log2(max(K, 2)))))):  # transitive closure by squaring
             wider = linked.astype(np.float32)                      # (float: BLAS; integer matmul is not)
@@ -184,13 +189,13 @@ def _grow(obs_p, d, linked, both, slack):
             linked = grown
         w = linked * d[:, None, :]
         centre = np.einsum("bkj,bjm->bkm", w, obs_p) / np.sum(w, axis=-1, keepdims=True)
-        reach = dist(obs_p[:, None], centre[:, :, None]) + d[:, None, :]                 # (B, K, K)
+        reach = norm(obs_p[:, None] - centre[:, :, None]) + d[:, None, :]                 # (B, K, K)
         radius = np.where(linked, reach, 0.0).max(axis=-1)
         grouped = linked.sum(axis=-1) >= 2
         # obstacle j's circle (or its cluster's) overlapping the enclosing circle of k's cluster
         r_j = np.where(grouped, radius, d)
         c_j = np.where(grouped[..., None], centre, obs_p)
-        touch = dist(c_j[:, :, None], centre[:, None]) < r_j[:, :, None] + radius[:, None, :] + slack
+        touch = norm(c_j[:, :, None] - centre[:, None]) < r_j[:, :, None] + radius[:, None, :] + slack
         touch &= both & grouped[:, None, :]
         grown = linked | touch | np.swapaxes(touch, 1, 2)
         if np.array_equal(grown, linked):
@@ -201,7 +206,7 @@ def _grow(obs_p, d, linked, both, slack):
 
 def _task(q, qd, d, params):
     """Unit directions, the least ``r^T q''`` allowed, and the relative velocities of pairs."""
-    sigma = np.sqrt(np.sum(q * q, axis=-1))
+    sigma = norm(q)
     safe = np.maximum(sigma, 1e-12)
     e_x = np.zeros(q.shape[-1])
     e_x[0] = 1.0
@@ -209,7 +214,7 @@ def _task(q, qd, d, params):
     sigma_d = np.sum(r_hat * qd, axis=-1)
     if params.level == "thesis":     # eq. 36 literally: the velocity-level output as the radial acceleration
         return r_hat, params.k_p * (d - sigma), qd
-    centripetal = np.maximum(np.sum(qd * qd, axis=-1) - sigma_d ** 2, 0.0) / safe
+    centripetal = np.maximum(sq_norm(qd) - sigma_d ** 2, 0.0) / safe
     return r_hat, params.k_p * (d - sigma) - params.k_d * sigma_d - centripetal, qd
 
 
