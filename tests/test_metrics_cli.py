@@ -61,6 +61,19 @@ def test_command_jumps_and_reactivations_by_hand():
     assert reactivations(active, t, window=0.4) == 0
 
 
+def test_reactivations_count_per_task_not_handovers():
+    from formation_env.sim.metrics import reactivations
+
+    t = np.arange(0, 3.01, 0.1)
+    tasks = np.zeros((30, 1, 2), bool)          # one vehicle, two tasks
+    tasks[2:5, 0, 0] = True                     # task 0 on 0.2-0.5
+    tasks[6:9, 0, 1] = True                     # task 1 takes over 0.1 s later: a handover
+    assert reactivations(tasks, t) == 0
+    assert reactivations(tasks.any(axis=2), t) == 1   # seen per vehicle it would count
+    tasks[12:14, 0, 0] = True                   # task 0 again 0.7 s after its release: counts
+    assert reactivations(tasks, t) == 1
+
+
 def test_contact_events_count_entries_not_steps():
     f = fe.Formation([[0, 0]], [])
     xs = [5, 0.2, 0.2, 5, 0.2, 5]                     # enters twice, stays once

@@ -258,6 +258,17 @@ def test_the_default_keeps_its_promises_on_the_thesis_scenarios(thesis_runs):
             assert m["min_vehicle_clearance"] + 2 * res.scenario.vehicle_radius > 0.48, sid
 
 
+def test_no_obstacle_task_reactivates_within_a_second_on_the_thesis_scenarios(thesis_runs):
+    from formation_env.sim.metrics import reactivations
+
+    for sid, res in thesis_runs.items():
+        K = res.obs_r.shape[0]
+        np.testing.assert_array_equal(res.task_active.any(axis=2), res.safety_active)
+        assert reactivations(res.task_active[:, :, :K], res.t) == 0, sid
+        # what remains are pairs of vehicles, met by one constraint and so flagged on both
+        assert res.metrics["reactivations"] % 2 == 0, sid
+
+
 def test_the_switched_layer_jumps_where_the_default_does_not():
     sc = fe.get_scenario("Formation-StaticObstacle-v0")
     params = fe.NashNSBParams(nsb=NSBParams(activation="switched"))

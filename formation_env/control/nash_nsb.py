@@ -295,6 +295,7 @@ class NashNSBBCPolicy(Policy):
         # single (B m, 2N) @ (2N, N) product does not)
         u_nash = ff - np.matmul(self._K2, e.reshape(B, 2 * N, m))
         nsb_active = np.zeros(u_nash.shape[:2], bool)
+        tasks = np.zeros((B, N, 0), bool)
         u = u_nash
         if self.avoid == "all":
             # the obstacles, then every other vehicle as an obstacle too
@@ -302,16 +303,21 @@ class NashNSBBCPolicy(Policy):
                                        mem["active_in"], mem["side_in"], self.nsb,
                                        vehicle_distance=self.params.vehicle_safety_distance)
             mem["active_out"], mem["side_out"] = act, side
+            tasks = act
             nsb_active = act.any(axis=2)
-        elif self.avoid == "leader":
-            nsb_active[:, self.scenario.formation.leader] = mem["ref_active_out"].any(axis=(1, 2))
+        elif self.avoid == "leader":                    # the leader's tasks are its reference's
+            ld = self.scenario.formation.leader
+            tasks = np.zeros((B, N, mem["ref_active_out"].shape[2]), bool)
+            tasks[:, ld] = mem["ref_active_out"][:, 0]
+            nsb_active = tasks.any(axis=2)
         saturated = np.zeros_like(nsb_active)
         if self.saturate:
             lim = self.scenario.u_max
             saturated = (np.abs(u) > lim).any(axis=2)
             u = np.clip(u, -lim, lim)
         self._mem = mem
-        return PolicyStep(u=u, u_nominal=u_nash, safety_active=nsb_active, saturated=saturated)
+        return PolicyStep(u=u, u_nominal=u_nash, safety_active=nsb_active, saturated=saturated,
+                          task_active=tasks)
 
 
 

@@ -50,12 +50,18 @@ class PolicyStep(OldSignalNames):
         task in charge, the CBF filter moving it, a potential field pushing it).
     saturated : (B, N) bool
         Whether the vehicle's command hit ±u_max.
+    task_active : (B, N, T) bool or None
+        For a layer made of tasks (the reference's NSB: one per obstacle, then one per other
+        vehicle), which of vehicle i's tasks are in charge; ``safety_active`` is their
+        ``any``. ``None`` for a policy without tasks: its ``safety_active`` is then one task
+        per vehicle. The ``reactivations`` metric counts per task.
     """
 
     u: np.ndarray
     u_nominal: np.ndarray
     safety_active: np.ndarray
     saturated: np.ndarray
+    task_active: np.ndarray | None = None
 
 
 class Policy(abc.ABC):

@@ -40,6 +40,9 @@ class SimulationResult(OldSignalNames):
         (without collision penalties)
     policy_seconds_per_step : float, the policy's median wall time per call [s]
     policy : str, the policy's ``name`` (its registry label when made by ``make_policy``)
+    task_active : (S, N, T) bool
+        Which of each vehicle's safety tasks were in charge (:attr:`PolicyStep.task_active`;
+        ``safety_active[..., None]`` for a policy without tasks).
     """
 
     scenario: Scenario
@@ -60,6 +63,7 @@ class SimulationResult(OldSignalNames):
     player_costs: np.ndarray
     policy_seconds_per_step: float
     policy: str = ""
+    task_active: np.ndarray | None = None
 
 
 def simulate(scenario, policy, seed: int | None = 0) -> SimulationResult:
@@ -92,6 +96,7 @@ def simulate(scenario, policy, seed: int | None = 0) -> SimulationResult:
     obs_p, present = np.zeros((S + 1, K, m)), np.zeros((S + 1, K), bool)
     u, u_nom = np.zeros((S, N, m)), np.zeros((S, N, m))
     active, sat = np.zeros((S, N), bool), np.zeros((S, N), bool)
+    tasks = None                                         # (S, N, T), T known at the first call
     costs, seconds = np.zeros(N), np.zeros(S)
     policy.reset()
 
@@ -109,6 +114,10 @@ def simulate(scenario, policy, seed: int | None = 0) -> SimulationResult:
         out = policy.act(state)
         seconds[k] = time.perf_counter() - t0
         u_nom[k], active[k], sat[k] = out.u_nominal[0], out.safety_active[0], out.saturated[0]
+        flags = out.safety_active[:, :, None] if out.task_active is None else out.task_active
+        if tasks is None:
+            tasks = np.zeros((S,) + flags.shape[1:], bool)
+        tasks[k] = flags[0]
         rewards, _, _ = ep.step(out.u, what=f"the policy's action at step {k}")   # checked: finite, within ±u_max
         u[k] = ep.infos["applied_action"][0]
         costs -= rewards[0]                              # no collision penalty: the players' running costs
@@ -117,7 +126,8 @@ def simulate(scenario, policy, seed: int | None = 0) -> SimulationResult:
     d = policy.safety_radius(radius)
     metrics = compute_metrics(t=t, p=p, u=u, p_ref_leader=p_d[:, f.leader], formation=f,
                               vehicle_radius=real.vehicle_radius, obs_p=obs_p, obs_r=radius,
-                              obs_present=present, safety_active=active, saturated=sat, dt=real.dt)
+                              obs_present=present, safety_active=active, saturated=sat, dt=real.dt,
+                              task_active=tasks)
     return SimulationResult(real, t, p, v, p_d, v_d, u, u_nom, active, sat, obs_p, present, radius,
                             None if d is None else np.asarray(d, float), metrics, costs,
-                            float(np.median(seconds)), str(policy.name))
+                            float(np.median(seconds)), str(policy.name), task_active=tasks)

@@ -19,8 +19,11 @@ Definitions (vehicles are discs of radius ``rv``; obstacles count only while pre
   next, ``max |u_i,k - u_i,k-1|`` [m/s^2] over the steps after the first ``JUMP_SKIP`` (1 s,
   the start's own transient) — what behaviour cloning, residual RL and smoothness
   comparisons are poisoned by.
-* ``reactivations``: how often a vehicle's safety layer takes charge again within
-  ``REACTIVATION_WINDOW`` (1 s) of releasing it (chattering at the activation boundary).
+* ``reactivations``: how often a safety task takes charge again within
+  ``REACTIVATION_WINDOW`` (1 s) of releasing it (chattering at the activation boundary),
+  counted per vehicle and task (``task_active``; a pair of vehicles is a task of each); for a
+  policy without tasks, per vehicle. One vehicle's tasks handing over to each other (an
+  obstacle's task releases, a neighbour's takes charge) is no re-activation.
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ def _entries(flag: np.ndarray) -> int:
 
 
 def compute_metrics(*, t, p, u, p_ref_leader, formation, vehicle_radius, obs_p, obs_r,
-                    obs_present, safety_active, saturated, dt) -> dict[str, float]:
+                    obs_present, safety_active, saturated, dt, task_active=None) -> dict[str, float]:
     """Metrics of one episode.
 
     Parameters
@@ -52,6 +55,8 @@ def compute_metrics(*, t, p, u, p_ref_leader, formation, vehicle_radius, obs_p, 
     formation : Formation; vehicle_radius : float
     obs_p : (S+1, K, m); obs_r : (K,); obs_present : (S+1, K)
     safety_active, saturated : (S, N) bool; dt : float
+    task_active : (S, N, T) bool or None
+        Each vehicle's tasks (``None``: ``safety_active`` as one task per vehicle).
     """
     out: dict[str, float] = {}
     K = obs_r.shape[0]
@@ -104,7 +109,8 @@ def compute_metrics(*, t, p, u, p_ref_leader, formation, vehicle_radius, obs_p, 
     out["avoidance_share"] = float(safety_active.any(axis=1).mean()) if safety_active.size else 0.0
     out["saturation_share"] = float(saturated.mean()) if saturated.size else 0.0
     out["max_command_jump"] = command_jump(u, t, JUMP_SKIP)
-    out["reactivations"] = reactivations(safety_active, t, REACTIVATION_WINDOW)
+    out["reactivations"] = reactivations(safety_active if task_active is None else task_active, t,
+                                         REACTIVATION_WINDOW)
     return out
 
 
@@ -118,9 +124,12 @@ def command_jump(u: np.ndarray, t: np.ndarray, skip: float = JUMP_SKIP) -> float
 
 
 def reactivations(active: np.ndarray, t: np.ndarray, window: float = REACTIVATION_WINDOW) -> int:
-    """Activations (False -> True of ``active`` (S, N)) within ``window`` [s] of the same vehicle's last release."""
+    """Activations (False -> True of ``active``) within ``window`` [s] of the same task's last release.
+
+    ``active`` is (S, N) (one task per vehicle) or (S, N, T) (each vehicle's T tasks).
+    """
     count = 0
-    a = active.astype(np.int8)
+    a = active.astype(np.int8).reshape(active.shape[0], -1)        # (S, tasks)
     edges = np.diff(a, axis=0)                                      # +1: takes charge at k+1, -1: releases
     for i in range(a.shape[1]):
         on = np.flatnonzero(edges[:, i] == 1) + 1
