@@ -54,6 +54,7 @@ from .sim.obstacles import Obstacle
 from .sim.reference import Circle, StraightLine, Waypoints
 from .sim.scenario import RandomObstacles, Scenario
 from .sim.state import StateLayout
+from .suite.episode import Perturbation, episode
 
 __version__ = "0.2.0.dev0"
 
@@ -64,6 +65,7 @@ __all__ = [
     "NashNSBParams", "NoEquilibriumError", "ObservationLayout", "Obstacle", "Policy", "PolicyMismatchError",
     "PolicyStep", "RandomObstacles", "Scenario", "ShapeError", "SimulationResult", "StateLayout",
     "StraightLine", "UnknownPolicyError", "UnknownScenarioError", "UnstableSamplingError", "Waypoints",
-    "compute_metrics", "describe_policy", "get_scenario", "grid", "line", "list_policies", "list_scenarios",
+    "Perturbation", "compute_metrics", "describe_policy", "episode", "get_scenario", "grid", "line",
+    "list_policies", "list_scenarios",
     "make_policy", "parallel_env", "register", "register_policy", "simulate", "triangle", "wedge",
 ]

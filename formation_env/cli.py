@@ -105,6 +105,7 @@ def _write_outputs(plotting, res, sid, avoid, args, out: Path) -> list[Path]:
 
 
 def _cmd_evaluate(args) -> int:
+    from .suite.engines import make_engine
     from .suite.evaluate import Perturbation, evaluate, resolve_policies
 
     names = args.policies or default_policies()
@@ -113,8 +114,9 @@ def _cmd_evaluate(args) -> int:
     if args.seeds < 1:
         raise InvalidArgumentError(f"--seeds must be >= 1, got {args.seeds}")
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    engine = make_engine(args.engine, args.workers, args.address)
     evaluate(factories, scenarios, seeds, args.out, perturbation=Perturbation(), figures=not args.no_figures,
-             progress=sys.stderr.isatty() or args.progress, descriptions=descriptions)
+             progress=sys.stderr.isatty() or args.progress, descriptions=descriptions, engine=engine)
     print((Path(args.out) / "summary.md").read_text())
     print(f"wrote {Path(args.out) / 'episodes.jsonl'}, summary.md" + ("" if args.no_figures else ", figures/"))
     return 0
@@ -146,6 +148,13 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--seeds", type=int, default=20, help="number of seeds K (default 20)")
     ev.add_argument("--first-seed", type=int, default=0, help="seeds run from here (default 0)")
     ev.add_argument("--out", default="eval", help="folder of the suite; an existing one is resumed (default eval/)")
+    ev.add_argument("--engine", default="local", metavar="NAME",
+                    help="who runs the episodes: local (processes here, the default) or ray (a Ray cluster)")
+    ev.add_argument("--workers", type=int, default=None, metavar="K",
+                    help="local: worker processes (default 1, in this process); ray without --address: "
+                    "CPUs of the local Ray it starts (default: all)")
+    ev.add_argument("--address", default=None, metavar="ADDR",
+                    help="ray: the cluster to submit to ('auto': the one this node is part of)")
     ev.add_argument("--no-figures", action="store_true", help="skip the comparison figures")
     ev.add_argument("--progress", action="store_true", help="show a progress bar even off a terminal")
     ev.set_defaults(func=_cmd_evaluate)

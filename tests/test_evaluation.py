@@ -28,7 +28,7 @@ def test_evaluate_end_to_end_from_the_command_line(tmp_path, capsys):
         (p, s, k) for p in ("nash-nsb-all", "zero") for s in TINY for k in (0, 1)}
     for r in rows:
         assert len(r["player_costs"]) == 10 and r["cost_total"] == pytest.approx(sum(r["player_costs"]))
-        assert r["policy_ms_per_step"] > 0 and r["steps"] == 400
+        assert r["timing"]["policy_ms_per_step"] > 0 and r["steps"] == 400
     summary = (out / "summary.md").read_text()
     assert summary in capsys.readouterr().out
     for name in ("nash-nsb-all", "zero", *TINY, "Over all scenarios"):
@@ -68,7 +68,7 @@ def test_a_resumed_run_gives_the_same_table_as_an_uninterrupted_one(tmp_path):
     resumed = evaluate(policies, TINY, [3, 4], tmp_path / "b", figures=False, progress=False)
 
     def strip(rows):
-        return [{k: v for k, v in r.items() if k != "policy_ms_per_step"} for r in rows]
+        return [{k: v for k, v in r.items() if k != "timing"} for r in rows]
 
     assert strip(resumed) == strip(full)
     assert len(read_rows(path)) == len(full)

@@ -10,11 +10,16 @@ Output in ``out/``:
 * ``episodes.jsonl``: one JSON object per episode, appended and flushed as soon as it is
   done (an interrupted run resumes where it stopped; a torn last line is dropped): the
   metrics of :mod:`formation_env.sim.metrics`, each player's game cost ``player_costs`` (J_i)
-  and their sum ``cost_total``, ``policy_ms_per_step`` (median wall time of one policy
-  call) and ``policy_settings`` (the policy's class and settings, :func:`policy_settings`).
+  and their sum ``cost_total``, ``policy_settings`` (the policy's class and settings,
+  :func:`policy_settings`), and apart from these results ``timing`` (``policy_ms_per_step``,
+  the median wall time of one policy call, and ``episode_seconds``). A row is
+  :func:`formation_env.suite.episode.episode` of its policy spec, scenario and seed; rows come
+  in the order an engine (:mod:`formation_env.suite.engines`) finishes them.
   ``Infinity`` stands for "never" (recovery) and "nothing there" (clearances). A resumed run
   refuses a folder whose rows were made by a policy of the same label with other settings.
-* ``suite.json``: the perturbation ranges; a resumed run must use the same.
+* ``suite.json``: the perturbation ranges (a resumed run must use the same) and every
+  platform (package, numpy and scipy versions, CPU) that wrote rows: rows are bit-equal
+  only within one platform. Written atomically.
 * ``summary.md``: means with 95% confidence intervals (Student t) per scenario and policy,
   and over all scenarios; the wall times in a separate table (they depend on the machine).
 * ``figures/<scenario>.png``: the policies side by side on the first seed;
@@ -28,100 +33,21 @@ import functools
 import json
 import math
 import os
+import platform
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .._validate import positive
 from ..control.registry import describe_policy, make_policy, parse_policy_spec
-from ..envs.simulate import SimulationResult, simulate
 from ..errors import InvalidArgumentError
 from ..progress import Progress
 from ..scenarios import get_scenario
-from ..sim.obstacles import Obstacle
-from ..sim.scenario import Scenario
+from .engines import LocalEngine, make_tasks
+from .episode import Perturbation, policy_settings, run_episode, timing
 
-
-@dataclass(frozen=True)
-class Perturbation:
-    """Ranges of the per-seed perturbation (all uniform, independent).
-
-    Parameters
-    ----------
-    position : float
-        Initial positions: each axis of each vehicle off its slot by up to ± this [m]
-        (the scenario's own ``init_noise`` if larger).
-    obstacle_shift : float
-        Each obstacle's centre moved by up to ± this per axis [m].
-    radius_scale : float
-        Each obstacle's radius scaled by a factor in ``1 ± radius_scale``.
-    speed_scale : float
-        Each obstacle's velocity scaled by a factor in ``1 ± speed_scale``.
-    appear_shift : float
-        Each appearing obstacle's appear time moved by up to ± this [s] (kept ≥ 0.1 s).
-    """
-
-    position: float = 0.2
-    obstacle_shift: float = 0.5
-    radius_scale: float = 0.1
-    speed_scale: float = 0.1
-    appear_shift: float = 0.5
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            positive(f.name, getattr(self, f.name), allow_zero=True)
-        for name in ("radius_scale", "speed_scale"):
-            if getattr(self, name) >= 1:
-                raise InvalidArgumentError(f"{name} must be < 1 (a factor 1 ± it), got {getattr(self, name)!r}")
-
-    def apply(self, scenario: Scenario, seed: int) -> Scenario:
-        """``scenario`` perturbed for ``seed`` (its own random parts stay for the episode's seed)."""
-        rng = np.random.default_rng([int(seed), 0x5EED])  # a stream apart from the episode's own
-        obstacles = []
-        for ob in scenario.obstacles:
-            m = ob.center.shape[0]
-            appear = ob.appear_time
-            if appear > 0:
-                appear = max(0.1, appear + rng.uniform(-self.appear_shift, self.appear_shift))
-            obstacles.append(Obstacle(
-                ob.center + rng.uniform(-self.obstacle_shift, self.obstacle_shift, m),
-                ob.radius * rng.uniform(1 - self.radius_scale, 1 + self.radius_scale),
-                ob.velocity * rng.uniform(1 - self.speed_scale, 1 + self.speed_scale),
-                appear))
-        return dataclasses.replace(scenario, obstacles=tuple(obstacles),
-                                   init_noise=max(scenario.init_noise, self.position))
-
-
-def policy_settings(policy) -> str:
-    """What a suite row records of the policy that made it: its class and its settings.
-
-    A policy's ``params`` (e.g. :class:`~formation_env.NashNSBParams`) when it has them, else
-    its name; two policies with the same text act alike as far as the suite can tell.
-    """
-    kind = f"{type(policy).__module__}.{type(policy).__qualname__}"
-    params = getattr(policy, "params", None)
-    return f"{kind}({params!r})" if params is not None else f"{kind}[{getattr(policy, 'name', '')}]"
-
-
-def _row(policy: str, scenario: str, seed: int, res: SimulationResult, settings: str) -> dict:
-    row = {"policy": policy, "scenario": scenario, "seed": int(seed), "policy_settings": settings}
-    row.update({k: (v if isinstance(v, int) else float(v)) for k, v in res.metrics.items()})
-    row["player_costs"] = [float(x) for x in res.player_costs]
-    row["cost_total"] = float(np.sum(res.player_costs))
-    row["policy_ms_per_step"] = 1e3 * res.policy_seconds_per_step
-    row["steps"] = int(len(res.t) - 1)
-    return row
-
-
-def run_episode(name: str, factory: Callable, scenario_id: str, seed: int,
-                perturbation: Perturbation) -> tuple[dict, SimulationResult]:
-    """One episode: the JSONL row and the recorded run."""
-    sc = perturbation.apply(get_scenario(scenario_id), seed)
-    policy = factory(sc, seed)
-    res = simulate(sc, policy, seed=int(seed))
-    return _row(name, scenario_id, seed, res, policy_settings(policy)), res
+__all__ = ["Perturbation", "evaluate", "policy_settings", "read_rows", "resolve_policies", "run_episode",
+           "summarize"]
 
 
 def read_rows(path) -> list[dict]:
@@ -143,17 +69,66 @@ def read_rows(path) -> list[dict]:
     return rows
 
 
+def platform_info() -> dict:
+    """What a row's bit-equality depends on: versions of the package and its numerics, and the CPU."""
+    from importlib.metadata import version
+
+    import scipy
+
+    return {"formation_env": version("formation_env"), "numpy": np.__version__, "scipy": scipy.__version__,
+            "python": platform.python_version(), "machine": platform.machine(), "cpu": _cpu_name()}
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
 def _check_manifest(out: Path, perturbation: Perturbation) -> None:
+    """Refuse a folder of another perturbation; record every platform that wrote to it.
+
+    Rows are bit-equal only within one platform: a folder resumed elsewhere lists both.
+    """
     path = out / "suite.json"
-    want = {"perturbation": dataclasses.asdict(perturbation)}
+    want = dataclasses.asdict(perturbation)
+    here = platform_info()
+    have = {}
     if path.exists():
-        have = json.loads(path.read_text())
-        if have != want:
+        try:
+            have = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            raise InvalidArgumentError(f"{path} is not JSON (torn or edited); a suite folder's suite.json "
+                                       "holds its perturbation: restore it or use another --out") from None
+        if not isinstance(have, dict) or have.get("perturbation") != want:
             raise InvalidArgumentError(
-                f"{out} holds episodes of another suite ({have}); this run asks for {want}. "
+                f"{out} holds episodes of another suite ({have}); this run asks for {{'perturbation': {want}}}. "
                 "Use another --out or the same perturbation.")
-    else:
-        path.write_text(json.dumps(want, indent=1) + "\n")
+    platforms = have.get("platforms", [])
+    if here not in platforms:
+        _write_atomic(path, json.dumps({"perturbation": want, "platforms": platforms + [here]}, indent=1) + "\n")
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that a reader sees the old file or the new one, never a torn one."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+class SpecFactory(functools.partial):
+    """``(scenario, seed) -> policy`` of one registry spec, which it keeps as ``spec``."""
+
+    @property
+    def spec(self) -> str:
+        return self.args[0]
 
 
 def resolve_policies(specs: Sequence[str]) -> tuple[dict, dict]:
@@ -161,21 +136,24 @@ def resolve_policies(specs: Sequence[str]) -> tuple[dict, dict]:
 
     Specs are ``[label=]name[:argument]`` of the policy registry
     (:func:`formation_env.list_policies`); unknown names and repeated labels are refused
-    before anything runs.
+    before anything runs. Each factory keeps its spec (``factory.spec``): engines send the
+    spec, and the worker builds the policy.
     """
     factories, descriptions = {}, {}
     for spec in specs:
+        if not isinstance(spec, str):
+            raise InvalidArgumentError(f"a policy spec must be a string like 'nash-nsb-all', got {spec!r}")
         label, _, _ = parse_policy_spec(spec)
         if label in factories:
             raise InvalidArgumentError(f"policy {label!r} is named twice")
         descriptions[label] = describe_policy(spec)            # an unknown name fails here
-        factories[label] = functools.partial(make_policy, spec)
+        factories[label] = SpecFactory(make_policy, spec)
     return factories, descriptions
 
 
 def evaluate(policies: Sequence[str] | Mapping[str, Callable], scenarios: Sequence[str], seeds: Sequence[int], out, *,
              perturbation: Perturbation | None = None, figures: bool = True, progress: bool = True,
-             descriptions: Mapping[str, str] | None = None) -> list[dict]:
+             descriptions: Mapping[str, str] | None = None, engine=None) -> list[dict]:
     """Run (or resume) a suite and write its outputs (see the module docstring).
 
     Parameters
@@ -192,6 +170,9 @@ def evaluate(policies: Sequence[str] | Mapping[str, Callable], scenarios: Sequen
         Show a progress bar on stderr.
     descriptions : mapping of name -> str, optional
         One line per policy for the summary.
+    engine : LocalEngine or RayEngine, optional
+        Who runs the episodes (:mod:`formation_env.suite.engines`; default: this process).
+        Engines other than this process need policy specs (the workers build the policies).
 
     Returns
     -------
@@ -217,18 +198,37 @@ def evaluate(policies: Sequence[str] | Mapping[str, Callable], scenarios: Sequen
     _check_settings(policies, done, perturbation, path)
     todo = [(p, s, int(k)) for s in scenarios for p in policies for k in seeds if (p, s, int(k)) not in done]
     with Progress(len(todo), "evaluating", enabled=progress) as bar, path.open("a") as fh:
-        for name, sid, seed in todo:
-            row, _ = run_episode(name, policies[name], sid, seed, perturbation)
-            fh.write(json.dumps(row) + "\n")
+        for batch in _rows(policies, todo, perturbation, engine):   # in the order they finish
+            for row in batch:
+                fh.write(json.dumps(row) + "\n")
             fh.flush()
             os.fsync(fh.fileno())
-            done[(name, sid, seed)] = row
-            bar.update()
+            for row in batch:
+                done[(row["policy"], row["scenario"], row["seed"])] = row
+            bar.update(len(batch))
     rows = [done[(p, s, int(k))] for s in scenarios for p in policies for k in seeds]
     (out / "summary.md").write_text(summarize(rows, descriptions))
     if figures:
         _figures(policies, scenarios, int(seeds[0]), perturbation, rows, out / "figures", progress)
     return rows
+
+
+def _rows(policies: Mapping[str, Callable], todo: list, perturbation: Perturbation, engine):
+    """The rows of ``todo``, batch by batch as the engine finishes them."""
+    engine = LocalEngine(1) if engine is None else engine
+    specs = {name: getattr(f, "spec", None) for name, f in policies.items()}
+    in_process = isinstance(engine, LocalEngine) and engine.parallelism() == 1
+    if not in_process and None in specs.values():
+        raise InvalidArgumentError(
+            f"the {engine.name} engine runs policies from registry specs, built in each worker; "
+            f"{[n for n, s in specs.items() if s is None]} are factories of this process (register them "
+            "with formation_env.register_policy, or run with one local worker)")
+    if in_process and None in specs.values():
+        for name, sid, seed in todo:
+            yield [run_episode(name, policies[name], sid, seed, perturbation)[0]]
+        return
+    scenarios = {sid: get_scenario(sid) for _, sid, _ in todo}    # sent along: workers need no registry
+    yield from engine.run(make_tasks(todo, specs, perturbation, engine.parallelism(), scenarios))
 
 
 def _check_settings(policies: Mapping[str, Callable], done: dict, perturbation: Perturbation, path: Path) -> None:
@@ -353,7 +353,7 @@ def summarize(rows: Sequence[dict], descriptions: Mapping[str, str] | None = Non
     lines += ["\n## Wall time per policy call (this machine; not part of the comparison)\n",
               "| policy | median [ms] | 90th percentile [ms] |", "|---|---:|---:|"]
     for p in policies:
-        t = [r["policy_ms_per_step"] for r in rows if r["policy"] == p]
+        t = [timing(r) for r in rows if r["policy"] == p]
         lines.append(f"| {p} | {np.median(t):.3f} | {np.percentile(t, 90):.3f} |")
     return "\n".join(lines) + "\n"
 
