@@ -1,0 +1,98 @@
+"""An RLlib model of :mod:`train.rllib_run` as a suite policy: ``formation-env evaluate --policies rllib:<run>/model``.
+
+The shared RLModule acts on every vehicle's local observation, built from the global state
+exactly as the PettingZoo env builds it (:class:`formation_env.ObservationLayout` with the
+env's default options), and its deterministic action (the Gaussian's mean) is mapped to the
+action box the way RLlib's env runners map it while training (``normalize_actions``:
+[-1, 1] stretched onto ±u_max, then clipped).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from formation_env import EnvOptions, InvalidArgumentError, ObservationLayout, Policy, PolicyStep, register_policy
+
+
+def _meta(model_dir) -> dict:
+    path = Path(model_dir)
+    meta = path.parent / "meta.json"
+    if not path.is_dir() or not meta.exists():
+        raise InvalidArgumentError(f"{path} must be the model/ folder of a train.rllib_run run (meta.json beside it)")
+    data = json.loads(meta.read_text())
+    if data.get("library") != "rllib":
+        raise InvalidArgumentError(f"{meta} is not an RLlib run's (library {data.get('library')!r})")
+    return data
+
+
+class RLlibPolicy(Policy):
+    """The shared module of an RLlib run acting on the global state.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    model_dir : path to the run's ``model/`` (an RLlib checkpoint)
+    """
+
+    def __init__(self, scenario, model_dir) -> None:
+        super().__init__(scenario)
+        import torch
+        from ray.rllib.core.rl_module.rl_module import RLModule
+
+        self.meta = _meta(model_dir)
+        torch.set_num_threads(1)
+        path = Path(model_dir) / "learner_group" / "learner" / "rl_module" / self.meta["module"]
+        self.module = RLModule.from_checkpoint(str(path))
+        self.module.eval()
+        self._torch = torch
+        opt = EnvOptions()
+        self._obs_layout = ObservationLayout(scenario.formation, opt.k_obstacles, opt.sensing_range)
+        shape = getattr(self.module.observation_space, "shape", None)
+        if shape != (self._obs_layout.dim,):
+            raise InvalidArgumentError(f"{model_dir} was trained on observations of shape {shape}; "
+                             f"{scenario.id} gives ({self._obs_layout.dim},)")
+        self._dist = self.module.get_inference_action_dist_cls()
+        self.name = "rllib-ppo-shared"
+
+    def actions(self, obs: np.ndarray) -> np.ndarray:
+        """The module's deterministic actions in [-1, 1] (before the map onto ±u_max) for observations (n, dim)."""
+        with self._torch.no_grad():
+            out = self.module.forward_inference({"obs": self._torch.from_numpy(np.asarray(obs, np.float32))})
+            act = self._dist.from_logits(out["action_dist_inputs"]).to_deterministic().sample()
+        return act.numpy().astype(float)
+
+    def _act(self, states):
+        B, N, m = states.shape[0], self.layout.n, self.layout.m
+        s = self.layout.unpack(states)
+        obs = self._obs_layout.build(s["p"], s["v"], s["p_d"], s["v_d"], s["obs_p"], s["obs_v"], s["obs_r"],
+                                     s["obs_present"]).reshape(B * N, -1)
+        lim = self.scenario.u_max
+        # RLlib's normalize_actions: low + (a + 1) (high - low) / 2 with the box ±u_max, then clipped
+        u = np.clip(lim * self.actions(obs), -lim, lim).reshape(B, N, m)
+        none = np.zeros((B, N), bool)
+        return PolicyStep(u=u, u_nominal=u, safety_active=none, saturated=np.abs(u).max(axis=-1) >= lim)
+
+
+def describe(model_dir) -> str:
+    """One line about a trained RLlib model (for the evaluation reports)."""
+    meta = _meta(model_dir)
+    return (f"RLlib PPO (one module shared by the vehicles) trained {meta['iteration']} iterations, "
+            f"{meta['env_steps']} env steps on {meta['scenario']}")
+
+
+def _trained(scenario, seed, model_dir) -> RLlibPolicy:
+    try:
+        import ray.rllib  # noqa: F401
+        import torch  # noqa: F401
+    except ImportError:
+        raise InvalidArgumentError("an rllib: policy needs RLlib and torch: bash scripts/setup.sh train ray") from None
+    return RLlibPolicy(scenario, model_dir)
+
+
+def register_policies() -> None:
+    """Register ``rllib:<run>/model`` (entry point ``formation_env.policies``)."""
+    register_policy("rllib", _trained, "an RLlib model of train.rllib_run: rllib:<run>/model",
+                    takes_argument=True, describe=describe)
