@@ -34,9 +34,9 @@ def trained(tmp_path_factory):
     root = tmp_path_factory.mktemp("rllib")
     cfg = _write(root / "cfg.json", iterations=2)
     run = root / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "train.rllib_run", "--config", str(cfg), "--out", str(run),
+    proc = subprocess.Popen([sys.executable, "-m", "train.rllib_run", "--config", str(cfg), "--out", "run",
                              "--no-progress"], start_new_session=True, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+                            stderr=subprocess.DEVNULL, cwd=root)               # a relative --out, as users type
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None:
         if (run / "checkpoints" / "iter_000001" / "progress.json").exists():
@@ -77,10 +77,11 @@ def test_a_finished_rllib_run_is_left_alone_and_a_changed_config_refused(trained
             RLlibConfig(**{**TINY, **bad})
 
 
-def test_the_rllib_policy_sees_what_the_env_shows_and_evaluates_by_spec(trained, tmp_path):
+def test_the_rllib_policy_sees_what_the_env_shows_and_evaluates_by_spec(trained, tmp_path, monkeypatch):
     run, _ = trained
     sc = fe.get_scenario("Formation-MovingObstacle-v0")
-    policy = fe.make_policy(f"rllib:{run / 'model'}", sc)
+    monkeypatch.chdir(run.parent)
+    policy = fe.make_policy("rllib:run/model", sc)                          # relative, as users type it
     env = fe.parallel_env(sc.id)
     obs, _ = env.reset(seed=3)
     u = policy.act(env.state()[None]).u[0]

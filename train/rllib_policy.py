@@ -44,7 +44,8 @@ class RLlibPolicy(Policy):
 
         self.meta = _meta(model_dir)
         torch.set_num_threads(1)
-        path = Path(model_dir) / "learner_group" / "learner" / "rl_module" / self.meta["module"]
+        # RLlib reads checkpoints by URI: an absolute path (a relative one has "no scheme")
+        path = Path(model_dir).resolve() / "learner_group" / "learner" / "rl_module" / self.meta["module"]
         self.module = RLModule.from_checkpoint(str(path))
         self.module.eval()
         self._torch = torch

@@ -53,7 +53,8 @@ class RLlibConfig:
         Env-runner actors sampling in parallel (0: sampling in the driver).
     num_envs_per_env_runner : int
     train_batch_size : int
-        Agent steps per iteration (every vehicle's step counts).
+        Environment steps per iteration (RLlib counts multi-agent batches in env steps; each
+        gives one sample per vehicle).
     minibatch_size, num_epochs : int
     lr, gamma : float
     hidden : list of int
@@ -202,6 +203,9 @@ def _truncate_rows(path: Path, iteration: int) -> None:
     if not path.exists():
         return
     lines = path.read_text().split("\n")
+    if not lines[0].startswith("iteration,"):          # torn before its header was whole
+        path.unlink()
+        return
     keep = [lines[0]] + [ln for ln in lines[1:-1] if ln and int(ln.split(",", 1)[0]) <= iteration]
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text("\n".join(keep) + "\n")
@@ -209,6 +213,7 @@ def _truncate_rows(path: Path, iteration: int) -> None:
 
 
 def _result_numbers(result: dict) -> tuple[int, float]:
+    """Environment steps so far and the mean episode return (summed over the vehicles) of an iteration."""
     runners = result.get("env_runners", {})
     steps = runners.get("num_env_steps_sampled_lifetime", result.get("num_env_steps_sampled_lifetime", 0))
     ret = runners.get("episode_return_mean", float("nan"))
@@ -219,7 +224,7 @@ def train(cfg: RLlibConfig, out, *, resume: bool = False, progress: bool = True,
     """Run (or resume) ``cfg`` in folder ``out``; returns the run's state (iteration, env steps)."""
     import ray
 
-    out = Path(out)
+    out = Path(out).resolve()                 # RLlib's checkpoints take absolute paths only
     config_text = json.dumps(dataclasses.asdict(cfg), indent=1) + "\n"
     if (out / "config.json").exists():
         if not resume:
@@ -246,7 +251,7 @@ def train(cfg: RLlibConfig, out, *, resume: bool = False, progress: bool = True,
         if resume and found:
             algo.restore_from_path(str(found[-1][1]))
             state = json.loads((found[-1][1] / "progress.json").read_text())
-            _truncate_rows(out / "train.csv", state["iteration"])     # rows after it are retrained
+        _truncate_rows(out / "train.csv", state["iteration"])         # rows after it are trained again
         (out / "config.json").write_text(config_text)
         t0, first = time.perf_counter(), state["iteration"]
         while state["iteration"] < cfg.iterations:

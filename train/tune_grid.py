@@ -8,7 +8,8 @@ Each trial trains one config (an SB3 config of :mod:`train.run`, or an RLlib con
 :mod:`train.rllib_run`: the ``"library": "rllib"`` key tells them apart) with one seed into
 ``<out>/<config name>-seed<k>/``, the same folder the single-run commands write, so
 ``formation-env evaluate --policies a=sb3:<out>/ppo_shared-seed0/model.zip ...`` scores it.
-Tune places the trials on the cluster's CPUs (``--cpus-per-trial`` each); its own records go to
+Tune places the trials on the cluster's CPUs (``--cpus-per-trial`` each, plus one per env runner
+of an RLlib config); its own records go to
 ``<out>/tune/``. The grid is resumable by running the same command again: a trial whose folder
 holds a finished run (``meta.json``) returns at once, one with checkpoints resumes from its
 newest, and a folder made with another config is refused.
@@ -17,6 +18,7 @@ newest, and a folder made with another config is refused.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 from pathlib import Path
@@ -69,6 +71,20 @@ def trial(params: dict) -> None:
     tune.report({"finished_before": finished, "folder": str(folder)})
 
 
+def _resources(cpus: float, params: dict):
+    """A trial's CPUs: ``cpus`` for its driver, and one per env runner of an RLlib config.
+
+    Tune puts the env runners an RLlib trial starts into the trial's placement group, so
+    they are counted before the trial starts and trials cannot starve each other of CPUs.
+    """
+    from ray.tune import PlacementGroupFactory
+
+    cfg = load_config(params["config"], seed=params["seed"], total_steps=params.get("total_steps"),
+                      iterations=params.get("iterations"))
+    runners = cfg.num_env_runners if getattr(cfg, "library", "sb3") == "rllib" else 0
+    return PlacementGroupFactory([{"CPU": cpus}] + [{"CPU": 1.0}] * runners)
+
+
 def run_grid(configs, seeds, out, *, address: str | None = None, cpus_per_trial: float = 1.0,
              total_steps: int | None = None, iterations: int | None = None) -> list[Path]:
     """Run the grid (see the module docstring); returns the run folders, config-major."""
@@ -91,7 +107,8 @@ def run_grid(configs, seeds, out, *, address: str | None = None, cpus_per_trial:
     try:
         space = {"config": tune.grid_search(configs), "seed": tune.grid_search(list(seeds)), "out": str(out),
                  "total_steps": total_steps, "iterations": iterations}
-        tuner = tune.Tuner(tune.with_resources(trial, {"cpu": cpus_per_trial}), param_space=space,
+        tuner = tune.Tuner(tune.with_resources(trial, functools.partial(_resources, cpus_per_trial)),
+                           param_space=space,
                            run_config=tune.RunConfig(storage_path=str(out / "tune"), name="grid", verbose=1))
         results = tuner.fit()
         errors = [str(r.error) for r in results if r.error is not None]
