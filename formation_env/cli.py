@@ -122,8 +122,15 @@ def _cmd_evaluate(args) -> int:
     return 0
 
 
+def _version() -> str:
+    from importlib.metadata import version
+
+    return version("formation_env")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="formation-env", description=__doc__.splitlines()[0])
+    ap.add_argument("--version", action="version", version=f"formation-env {_version()}")
     sub = ap.add_subparsers(dest="command", required=True)
     lst = sub.add_parser("list", help="list the registered scenarios")
     lst.add_argument("--ids", action="store_true", help="print the IDs only, one a line")

@@ -180,3 +180,19 @@ def test_a_run_killed_mid_way_resumes_to_the_same_rows(tmp_path, engine):
                      progress=False)
     key = lambda r: (r["policy"], r["scenario"], r["seed"])  # noqa: E731
     assert _results(sorted(rows, key=key)) == _results(sorted(fresh, key=key))
+
+
+def test_one_evaluator_per_folder(tmp_path, capsys):
+    from filelock import FileLock
+
+    with FileLock(str(tmp_path / ".lock")):                  # another evaluator holds the folder
+        with pytest.raises(InvalidArgumentError, match="being written by another evaluator"):
+            evaluate(["zero"], GRID[:1], [0], tmp_path, figures=False, progress=False)
+        assert cli(["evaluate", "--policies", "zero", "--scenarios", GRID[0], "--seeds", "1", "--out",
+                    str(tmp_path), "--no-figures"]) == 2
+        assert "another evaluator" in capsys.readouterr().err
+    assert not (tmp_path / "episodes.jsonl").exists()
+    assert len(evaluate(["zero"], GRID[:1], [0], tmp_path, figures=False, progress=False)) == 1   # free again
+    (tmp_path / "a-file").write_text("")
+    assert cli(["evaluate", "--policies", "zero", "--out", str(tmp_path / "a-file"), "--no-figures"]) == 2
+    assert "is a file" in capsys.readouterr().err

@@ -112,3 +112,14 @@ def test_cli_errors(capsys):
     assert "Did you mean 'Formation-MovingObstacle-v0'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["run", "Formation-Free-v0", "--avoid", "everyone"])
+
+
+def test_the_cli_says_its_version(capsys):
+    from importlib.metadata import version
+
+    from formation_env.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"formation-env {version('formation_env')}"
+    assert version("formation_env") == fe.__version__

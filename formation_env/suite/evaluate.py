@@ -28,6 +28,7 @@ Output in ``out/``:
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import json
@@ -190,27 +191,50 @@ def evaluate(policies: Sequence[str] | Mapping[str, Callable], scenarios: Sequen
         get_scenario(sid)  # unknown IDs fail now, with "did you mean", not halfway through
     perturbation = Perturbation() if perturbation is None else perturbation
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    _check_manifest(out, perturbation)
-    path = out / "episodes.jsonl"
-    done = {(r["policy"], r["scenario"], r["seed"]): r for r in read_rows(path)}
-    _rewrite_if_torn(path, list(done.values()))
-    _check_settings(policies, done, perturbation, path)
-    todo = [(p, s, int(k)) for s in scenarios for p in policies for k in seeds if (p, s, int(k)) not in done]
-    with Progress(len(todo), "evaluating", enabled=progress) as bar, path.open("a") as fh:
-        for batch in _rows(policies, todo, perturbation, engine):   # in the order they finish
-            for row in batch:
-                fh.write(json.dumps(row) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-            for row in batch:
-                done[(row["policy"], row["scenario"], row["seed"])] = row
-            bar.update(len(batch))
-    rows = [done[(p, s, int(k))] for s in scenarios for p in policies for k in seeds]
-    (out / "summary.md").write_text(summarize(rows, descriptions))
-    if figures:
-        _figures(policies, scenarios, int(seeds[0]), perturbation, rows, out / "figures", progress)
-    return rows
+    if out.exists() and not out.is_dir():
+        raise InvalidArgumentError(f"--out {out} is a file; a suite's output is a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InvalidArgumentError(f"cannot make the suite folder --out {out}: {exc.strerror}") from None
+    with _one_writer(out):
+        _check_manifest(out, perturbation)
+        path = out / "episodes.jsonl"
+        done = {(r["policy"], r["scenario"], r["seed"]): r for r in read_rows(path)}
+        _rewrite_if_torn(path, list(done.values()))
+        _check_settings(policies, done, perturbation, path)
+        todo = [(p, s, int(k)) for s in scenarios for p in policies for k in seeds if (p, s, int(k)) not in done]
+        with Progress(len(todo), "evaluating", enabled=progress) as bar, path.open("a") as fh:
+            for batch in _rows(policies, todo, perturbation, engine):   # in the order they finish
+                for row in batch:
+                    fh.write(json.dumps(row) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+                for row in batch:
+                    done[(row["policy"], row["scenario"], row["seed"])] = row
+                bar.update(len(batch))
+        rows = [done[(p, s, int(k))] for s in scenarios for p in policies for k in seeds]
+        _write_atomic(out / "summary.md", summarize(rows, descriptions))
+        if figures:
+            _figures(policies, scenarios, int(seeds[0]), perturbation, rows, out / "figures", progress)
+        return rows
+
+
+@contextlib.contextmanager
+def _one_writer(out: Path):
+    """Hold ``out/.lock`` while writing (a second evaluator on the folder would duplicate rows)."""
+    from filelock import FileLock, Timeout
+
+    lock = FileLock(str(out / ".lock"))
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        raise InvalidArgumentError(f"{out} is being written by another evaluator (it holds {out / '.lock'}); "
+                                   "wait for it to finish, or use another --out") from None
+    try:
+        yield
+    finally:
+        lock.release()
 
 
 def _rows(policies: Mapping[str, Callable], todo: list, perturbation: Perturbation, engine):
