@@ -1,6 +1,12 @@
 """Training with stable-baselines3 (the train extra): every mode runs, saves, loads, resumes, repeats."""
 
+import dataclasses
 import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -13,7 +19,7 @@ from formation_env.suite.evaluate import evaluate  # noqa: E402
 from train.adapters import FormationSB3VecEnv  # noqa: E402
 from train.bc import clone, collect  # noqa: E402
 from train.policies import trained_policy_factory  # noqa: E402
-from train.run import TrainConfig, main, train  # noqa: E402
+from train.run import TrainConfig, checkpoints, main, train  # noqa: E402
 
 SMALL = {"n_steps": 64, "batch_size": 256, "n_epochs": 2, "policy_kwargs": {"net_arch": [32, 32]}}
 
@@ -51,17 +57,83 @@ def test_resume_continues_from_the_last_checkpoint_with_the_step_counter_intact(
     run = tmp_path / "run"
     train(_cfg(total_steps=2048), run, progress=False)
     ck = run / "checkpoints"
-    assert (ck / "model_1024_steps.zip").exists() and (ck / "model_2048_steps.zip").exists()
-    (ck / "model_2048_steps.zip").unlink()                  # as if killed between 1024 and 2048
+    assert [p.name for _, p in checkpoints(ck)] == ["step_1024", "step_2048"]
+    shutil.rmtree(ck / "step_2048")                         # as if killed between 1024 and 2048
     (run / "model.zip").unlink()
     with pytest.raises(FileExistsError):
         train(_cfg(total_steps=3072), run, progress=False)    # a second start without --resume is refused
     model = train(_cfg(total_steps=3072), run, resume=True, progress=False)
     assert model.num_timesteps == 3072
-    steps = sorted(int(p.name.split("_")[1]) for p in ck.glob("model_*_steps.zip"))
-    assert steps == [1024, 2048, 3072]                      # counted on from 1024, not from 0
+    assert [n for n, _ in checkpoints(ck)] == [2048, 3072]  # counted on from 1024, not from 0 (two kept)
     evals = [int(line.split(",")[0]) for line in (run / "eval.csv").read_text().splitlines()[1:]]
-    assert evals == sorted(evals) and evals[-1] >= 2048
+    assert evals == sorted(set(evals)) and evals[-1] >= 2048  # the rows after 1024 made once, not twice
+
+
+def test_a_resumed_ppo_run_makes_every_update_and_a_damaged_checkpoint_is_skipped(tmp_path, capsys):
+    full = train(_cfg(total_steps=2048), tmp_path / "full", progress=False)
+    run = tmp_path / "run"
+    train(_cfg(total_steps=2048), run, progress=False)
+    ck = run / "checkpoints"
+    (ck / "step_2048" / "model.zip").write_bytes(b"torn")    # the newest checkpoint damaged
+    (run / "meta.json").unlink()
+    model = train(_cfg(total_steps=2048), run, resume=True, progress=False)
+    assert "skipped a damaged checkpoint (step_2048" in capsys.readouterr().err
+    assert model.num_timesteps == 2048 and model._n_updates == full._n_updates   # no update lost
+
+
+def test_resume_refuses_another_config_and_leaves_a_finished_run_alone(tmp_path):
+    run = tmp_path / "run"
+    train(_cfg(total_steps=1024), run, progress=False)
+    stamp = (run / "model.zip").stat().st_mtime_ns
+    train(_cfg(total_steps=1024), run, resume=True, progress=False)
+    assert (run / "model.zip").stat().st_mtime_ns == stamp
+    with pytest.raises(ValueError, match=r"\['scenario'\] differ"):
+        train(_cfg(total_steps=1024, scenario="Formation-Free-v0"), run, resume=True, progress=False)
+    assert json.loads((run / "config.json").read_text())["scenario"] == "Formation-MovingObstacle-v0"
+
+
+def test_sac_checkpoints_keep_the_replay_buffer(tmp_path):
+    kw = {"learning_starts": 64, "batch_size": 32, "policy_kwargs": {"net_arch": [16]}}
+    run = tmp_path / "run"
+    train(_cfg(algo="sac", algo_kwargs=kw, total_steps=1024, num_envs=2, eval_every=1024,
+               checkpoint_every=512), run, progress=False)
+    for _, path in checkpoints(run / "checkpoints"):
+        assert (path / "replay_buffer.pkl").stat().st_size > 1000
+    (run / "checkpoints" / "step_1024" / "replay_buffer.pkl").unlink()
+    (run / "meta.json").unlink()
+    model = train(_cfg(algo="sac", algo_kwargs=kw, total_steps=1024, num_envs=2, eval_every=1024,
+                       checkpoint_every=512), run, resume=True, progress=False)
+    assert model.replay_buffer.size() > 0                   # from step_512, the one whole with its buffer
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def test_a_killed_or_interrupted_run_resumes(tmp_path, sig):
+    cfg = tmp_path / "c.json"
+    cfg.write_text(json.dumps({**dataclasses.asdict(_cfg(total_steps=8192, eval_every=2048,
+                                                          checkpoint_every=1024))}))
+    run = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "train.run", "--config", str(cfg), "--out", str(run),
+                             "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None and not checkpoints(run / "checkpoints"):
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert not (run / "meta.json").exists(), "the signal came after the run had finished"
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130 and "checkpoint saved" in err and "Traceback" not in err
+    assert main(["--config", str(cfg), "--out", str(run), "--resume", "--no-progress"]) == 0
+    assert json.loads((run / "meta.json").read_text())["steps"] == 8192
+    evals = [int(line.split(",")[0]) for line in (run / "eval.csv").read_text().splitlines()[1:]]
+    assert evals == sorted(set(evals))
+
+
+def test_train_config_files_are_checked(tmp_path, capsys):
+    for text in ("", "[1, 2]", '{"normalise": true}'):
+        (tmp_path / "c.json").write_text(text)
+        assert main(["--config", str(tmp_path / "c.json"), "--out", str(tmp_path / "r")]) == 2
+    assert main(["--config", str(tmp_path / "missing.json"), "--out", str(tmp_path / "r")]) == 2
+    assert not (tmp_path / "r" / "config.json").exists()
 
 
 def test_resume_without_a_checkpoint_is_an_error(tmp_path, capsys):

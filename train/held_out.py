@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 from pathlib import Path
 
 import numpy as np
@@ -78,9 +79,11 @@ class HeldOutEval(BaseCallback):
         for k, v in score.items():
             self.logger.record(f"eval/{k}", v)
         new = not self.csv_path.exists()
-        with self.csv_path.open("a", newline="") as fh:
+        with self.csv_path.open("a", newline="") as fh:      # one whole row per write, on disk before going on
             w = csv.writer(fh)
             if new:
                 w.writerow(["steps", *score])
             w.writerow([self.num_timesteps, *score.values()])
+            fh.flush()
+            os.fsync(fh.fileno())
         return score

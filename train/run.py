@@ -7,12 +7,14 @@ The config (JSON) names the algorithm (``ppo`` or ``sac``), the mode of
 :class:`~train.adapters.FormationSB3VecEnv` (``joint``, ``residual``, ``shared``), the
 scenario, the number of copies, the step budget, an optional behaviour-cloning warm start
 and the algorithm's own arguments; see :class:`TrainConfig`. The run folder gets
-``config.json``, TensorBoard logs (``tb/``), checkpoints (``checkpoints/``, with the
-VecNormalize statistics and SAC's replay buffer), ``eval.csv`` (held-out seeds, every
+``config.json``, TensorBoard logs (``tb/``), checkpoints (``checkpoints/step_<n>/``: the model,
+the VecNormalize statistics and SAC's replay buffer, each folder renamed into place once whole,
+taken between an update and the next rollout), ``eval.csv`` (held-out seeds, every
 ``eval_every`` steps, and the reference controller's score on the same seeds in
 ``reference.json``), and at the end ``model.zip``, ``vecnormalize.pkl`` and ``meta.json``,
 which ``formation-env evaluate --policies sb3:<run>/model.zip`` reads. ``--resume``
-continues from the last checkpoint with the step counter intact.
+continues from the newest whole checkpoint with the step counter intact (see :func:`train`);
+Ctrl-C saves one and exits with 130.
 """
 
 from __future__ import annotations
@@ -20,14 +22,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import re
+import os
+import shutil
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch as th
 from stable_baselines3 import PPO, SAC
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from formation_env.progress import Progress
@@ -102,7 +105,15 @@ class TrainConfig:
 
     @classmethod
     def from_file(cls, path, **overrides) -> TrainConfig:
-        data = json.loads(Path(path).read_text())
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"config {path} is not a file")
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"config {path} is not JSON: {exc}") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"config {path} must hold a JSON object, got {type(data).__name__}")
         data.update({k: v for k, v in overrides.items() if v is not None})
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
@@ -137,35 +148,135 @@ def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, re
                               reference_info=reference_info or cfg.mode == "residual")
 
 
-def _latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
-    found = [(p, int(m.group(1))) for p in folder.glob("model_*_steps.zip")
-             if (m := re.fullmatch(r"model_(\d+)_steps\.zip", p.name))]
-    return max(found, key=lambda x: x[1]) if found else None
+def checkpoints(folder: Path) -> list[tuple[int, Path]]:
+    """Whole checkpoints ``step_<n>/`` (their ``state.json`` is written last), oldest first."""
+    found = []
+    for p in Path(folder).glob("step_*"):
+        if p.is_dir() and p.name[5:].isdigit() and (p / "state.json").exists():
+            found.append((int(p.name[5:]), p))
+    return sorted(found)
+
+
+class RolloutCheckpoint(BaseCallback):
+    """Checkpoints every ``every`` steps, taken when a rollout *starts*: after the update on the
+    previous one, so a resumed PPO run loses no update (SB3's CheckpointCallback saves mid-rollout,
+    before the update, which a resume then never makes).
+
+    Each checkpoint is a folder ``step_<n>/`` (the model, VecNormalize's statistics, SAC's replay
+    buffer), written under a temporary name and renamed once whole; the ``keep`` newest stay.
+    """
+
+    def __init__(self, folder: Path, every: int, normalize, replay_buffer: bool, keep: int = 2) -> None:
+        super().__init__()
+        self.folder, self.every, self.norm, self.buffer, self.keep = Path(folder), every, normalize, replay_buffer, keep
+        self._next = 0
+        self.rollout_start = 0           # the step count at which the current rollout began
+
+    def _on_training_start(self) -> None:
+        self._next = (self.num_timesteps // self.every + 1) * self.every
+        self.rollout_start = self.num_timesteps
+
+    def _on_rollout_start(self) -> None:
+        self.rollout_start = self.num_timesteps
+        if self.num_timesteps >= self._next:
+            self._next = (self.num_timesteps // self.every + 1) * self.every
+            self.save()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def save(self) -> Path:
+        return save_checkpoint(self.model, self.folder, self.norm, self.buffer, self.keep)
+
+
+def save_checkpoint(model, folder: Path, normalize, replay_buffer: bool, keep: int = 2) -> Path:
+    """Write ``folder/step_<n>/`` atomically (see :class:`RolloutCheckpoint`)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    n = int(model.num_timesteps)
+    final = folder / f"step_{n}"
+    tmp = folder / f".tmp_step_{n}_{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    model.save(str(tmp / "model.zip"))
+    if normalize is not None:
+        normalize.save(str(tmp / "vecnormalize.pkl"))
+    if replay_buffer:
+        model.save_replay_buffer(str(tmp / "replay_buffer.pkl"))
+    (tmp / "state.json").write_text(json.dumps({"steps": n}) + "\n")
+    if final.exists():
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+    for _, old in checkpoints(folder)[:-keep]:
+        shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def _load_newest(ckpt_dir: Path, Algo, venv, cfg):
+    """The newest checkpoint that loads whole, falling back to older ones (a torn file is skipped)."""
+    errors = []
+    for steps, path in reversed(checkpoints(ckpt_dir)):
+        try:
+            env = VecNormalize.load(str(path / "vecnormalize.pkl"), venv) if cfg.normalize else venv
+            model = Algo.load(str(path / "model.zip"), env=env, device="cpu")
+            if cfg.algo == "sac":
+                if not (path / "replay_buffer.pkl").exists():
+                    raise FileNotFoundError("its replay buffer is missing")
+                model.load_replay_buffer(str(path / "replay_buffer.pkl"))
+            return model, env, steps, errors
+        except Exception as exc:  # noqa: BLE001 - any damage to one checkpoint: try the one before
+            errors.append(f"{path.name}: {type(exc).__name__}: {exc}")
+    raise FileNotFoundError(f"no checkpoint in {ckpt_dir} loads: " + "; ".join(errors or ["none there"]))
+
+
+def _trim_eval_rows(path: Path, steps: int) -> None:
+    """Drop eval.csv's rows after ``steps`` (made by the run a resume replaces) and a torn last line."""
+    if not path.exists():
+        return
+    lines = path.read_text().split("\n")
+    keep = [lines[0]] + [ln for ln in lines[1:-1] if ln and int(float(ln.split(",", 1)[0])) <= steps]
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text("\n".join(keep) + "\n")
+    os.replace(tmp, path)
 
 
 def train(cfg: TrainConfig, out, *, resume: bool = False, progress: bool = True):
-    """Run (or resume) ``cfg`` in folder ``out``; returns the trained model."""
+    """Run (or resume) ``cfg`` in folder ``out``; returns the trained model.
+
+    ``resume`` continues from the newest whole checkpoint (older ones if it is damaged), with
+    the step counter, VecNormalize's statistics and SAC's replay buffer; it refuses a folder
+    made with another config (only ``total_steps`` may grow) and leaves a finished run as it
+    is. Ctrl-C saves a checkpoint and re-raises ``KeyboardInterrupt``: SAC as it stands, PPO as at the
+start of the rollout it was collecting (its parameters have not changed since; the partial
+rollout is dropped).
+    """
     out = Path(out)
     ckpt_dir = out / "checkpoints"
     th.set_num_threads(1)            # small networks: one thread each, runs side by side on 2 cores
-    latest = _latest_checkpoint(ckpt_dir) if resume else None
-    if resume and latest is None:
-        raise FileNotFoundError(f"--resume: no checkpoint in {ckpt_dir}")
-    if not resume and (out / "config.json").exists():
+    stored = out / "config.json"
+    if resume:
+        if not stored.exists():
+            raise FileNotFoundError(f"--resume: no checkpoint in {ckpt_dir} ({out} holds no run)")
+        then, now = json.loads(stored.read_text()), dataclasses.asdict(cfg)
+        changed = sorted(k for k in set(then) | set(now) if k != "total_steps" and then.get(k) != now.get(k))
+        if changed:
+            raise ValueError(f"{out} was made with another config ({changed} differ from {stored}); resume "
+                             "it with that one (only total_steps may change), or use another --out")
+        meta = out / "meta.json"
+        if meta.exists() and (out / "model.zip").exists() and json.loads(meta.read_text())["steps"] >= cfg.total_steps:
+            return ALGOS[cfg.algo].load(str(out / "model.zip"), device="cpu")      # finished: left as it is
+        if not checkpoints(ckpt_dir):
+            raise FileNotFoundError(f"--resume: no checkpoint in {ckpt_dir}")
+    elif stored.exists():
         raise FileExistsError(f"{out} holds a run already; pass --resume or another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1) + "\n")
     venv = VecMonitor(make_env(cfg, num_envs=cfg.num_envs, seed=cfg.seed, reference_info=cfg.bc_samples > 0))
     Algo = ALGOS[cfg.algo]
-    if latest is not None:
-        path, steps = latest
-        env = VecNormalize.load(str(ckpt_dir / f"model_vecnormalize_{steps}_steps.pkl"), venv) \
-            if cfg.normalize else venv
-        model = Algo.load(str(path), env=env, device="cpu")
-        buffer = ckpt_dir / f"model_replay_buffer_{steps}_steps.pkl"
-        if buffer.exists():
-            model.load_replay_buffer(str(buffer))
+    if resume:
+        model, env, steps, skipped = _load_newest(ckpt_dir, Algo, venv, cfg)
+        for why in skipped:
+            print(f"train.run: skipped a damaged checkpoint ({why})", file=sys.stderr)
+        _trim_eval_rows(out / "eval.csv", steps)
     else:
+        out.mkdir(parents=True, exist_ok=True)
         env = VecNormalize(venv, gamma=cfg.algo_kwargs.get("gamma", 0.99)) if cfg.normalize else venv
         model = Algo("MlpPolicy", env, seed=cfg.seed, device="cpu", tensorboard_log=str(out / "tb"),
                      **cfg.algo_kwargs)
@@ -173,19 +284,32 @@ def train(cfg: TrainConfig, out, *, resume: bool = False, progress: bool = True)
             obs, act = bc.collect(env, cfg.bc_samples, progress=progress)
             losses = bc.clone(model, obs, act, epochs=cfg.bc_epochs, seed=cfg.seed, progress=progress)
             (out / "bc.json").write_text(json.dumps({"samples": cfg.bc_samples, "epoch_losses": losses}) + "\n")
+    # written once the run could start: a start that fails leaves no config.json to block the folder
+    stored.write_text(json.dumps(dataclasses.asdict(cfg), indent=1) + "\n")
     eval_env = make_env(cfg, num_envs=len(cfg.eval_seeds), seed=0, reset_seeds=cfg.eval_seeds)
     if not (out / "reference.json").exists():
         (out / "reference.json").write_text(json.dumps(reference_score(eval_env)) + "\n")
-    n = env.num_envs
+    norm = env if cfg.normalize else None
+    saver = RolloutCheckpoint(ckpt_dir, cfg.checkpoint_every, norm, cfg.algo == "sac")
     callbacks = CallbackList([
         ProgressBar(cfg.total_steps, progress),
-        HeldOutEval(eval_env, cfg.eval_every, out / "eval.csv", env if cfg.normalize else None),
-        CheckpointCallback(max(cfg.checkpoint_every // n, 1), str(ckpt_dir), name_prefix="model",
-                           save_replay_buffer=cfg.algo == "sac", save_vecnormalize=cfg.normalize),
+        HeldOutEval(eval_env, cfg.eval_every, out / "eval.csv", norm),
+        saver,
     ])
     remaining = cfg.total_steps - model.num_timesteps
     if remaining > 0:
-        model.learn(remaining, callback=callbacks, reset_num_timesteps=latest is None, tb_log_name="run")
+        try:
+            model.learn(remaining, callback=callbacks, reset_num_timesteps=not resume, tb_log_name="run")
+        except KeyboardInterrupt:
+            if cfg.algo == "ppo":
+                # PPO's parameters are those of the rollout's start: the partial rollout is dropped,
+                # and the counter set back so that the resumed run makes whole rollouts as before
+                model.num_timesteps = saver.rollout_start
+            saver.save()
+            print(f"train.run: interrupted at {model.num_timesteps} steps; checkpoint saved, "
+                  f"--resume continues", file=sys.stderr)
+            raise
+    save_checkpoint(model, ckpt_dir, norm, cfg.algo == "sac")
     model.save(str(out / "model.zip"))
     if cfg.normalize:
         env.save(str(out / "vecnormalize.pkl"))
@@ -207,13 +331,15 @@ def main(argv=None) -> int:
     ap.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    cfg = TrainConfig.from_file(args.config, total_steps=args.total_steps, seed=args.seed)
     out = Path(args.out or Path("runs") / Path(args.config).stem)
     try:
+        cfg = TrainConfig.from_file(args.config, total_steps=args.total_steps, seed=args.seed)
         model = train(cfg, out, resume=args.resume, progress=not args.no_progress)
     except (ValueError, FileNotFoundError, FileExistsError) as exc:
         print(f"train.run: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return 130
     print(f"trained {model.num_timesteps} steps; wrote {out}/model.zip")
     return 0
 

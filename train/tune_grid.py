@@ -61,9 +61,9 @@ def trial(params: dict) -> None:
 
             train(cfg, folder, resume=(folder / "config.json").exists(), progress=False)
         else:
-            from .run import _latest_checkpoint, train
+            from .run import checkpoints, train
 
-            resume = _latest_checkpoint(folder / "checkpoints") is not None
+            resume = bool(checkpoints(folder / "checkpoints"))
             if not resume and (folder / "config.json").exists():
                 # started, killed before its first checkpoint: nothing to keep
                 (folder / "config.json").unlink()
