@@ -65,10 +65,10 @@ def _solver():
     try:
         import qpsolvers
     except ImportError:  # pragma: no cover - the extra is missing
-        raise ImportError("the CBF filter needs qpsolvers and osqp: pip install -c constraints.txt "
-                          "'formation_env[baselines]'") from None
+        raise ImportError("the CBF filter needs qpsolvers and osqp: bash scripts/setup.sh baselines "
+                          "(pip install -c constraints.txt -e '.[baselines]')") from None
     if "osqp" not in qpsolvers.available_solvers:  # pragma: no cover
-        raise ImportError("the CBF filter needs the OSQP solver: pip install osqp")
+        raise ImportError("the CBF filter needs the OSQP solver: bash scripts/setup.sh baselines")
     return qpsolvers
 
 

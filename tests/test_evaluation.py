@@ -52,9 +52,9 @@ def test_a_resumed_run_gives_the_same_table_as_an_uninterrupted_one(tmp_path):
 
     calls = {"n": 0}
 
-    def flaky(sc, seed):  # dies on the fourth episode, as a killed run would
+    def flaky(sc, seed):  # dies on the fourth episode, as a killed run would (call 1: the up-front build)
         calls["n"] += 1
-        if calls["n"] == 4:
+        if calls["n"] == 5:
             raise _Interrupt
         return fe.make_policy("random", sc, seed)
 
@@ -179,3 +179,23 @@ def test_a_resume_refuses_a_label_whose_policy_changed_its_settings(tmp_path):
     path.write_text("".join(json.dumps({k: v for k, v in r.items() if k != "policy_settings"}) + "\n"
                             for r in read_rows(path)))
     assert len(evaluate(["zero"], TINY[:1], [0, 1], legacy, figures=False, progress=False)) == 2
+
+
+def test_a_policy_that_cannot_be_built_fails_before_any_episode(tmp_path, capsys, monkeypatch):
+    import builtins
+
+    real = builtins.__import__
+
+    def no_qpsolvers(name, *args, **kwargs):      # the base install: no baselines extra
+        if name == "qpsolvers":
+            raise ImportError("No module named 'qpsolvers'")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_qpsolvers)
+    assert main(["evaluate", "--policies", "zero", "nash-cbf", "--scenarios", TINY[0], "--seeds", "2",
+                 "--out", str(tmp_path), "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert "policy 'nash-cbf' cannot be built" in err and "bash scripts/setup.sh baselines" in err
+    assert not (tmp_path / "episodes.jsonl").exists() or not read_rows(tmp_path / "episodes.jsonl")
+    assert main(["evaluate", "--policies", f"m=sb3:{tmp_path / 'nope' / 'model.zip'}", "--scenarios", TINY[0],
+                 "--seeds", "1", "--out", str(tmp_path / "b"), "--no-figures"]) == 2

@@ -17,6 +17,7 @@ import numpy as np
 
 from formation_env import (
     EnvOptions,
+    InvalidArgumentError,
     NashNSBBCPolicy,
     ObservationLayout,
     Policy,
@@ -44,7 +45,7 @@ class TrainedPolicy(Policy):
         path = Path(model_path)
         meta_path = path.with_name("meta.json")
         if not path.exists() or not meta_path.exists():
-            raise FileNotFoundError(f"{path} (and meta.json next to it) must exist: the output of train.run")
+            raise InvalidArgumentError(f"{path} (and meta.json next to it) must exist: the output of train.run")
         self.meta = json.loads(meta_path.read_text())
         self.model = {"ppo": PPO, "sac": SAC}[self.meta["algo"]].load(str(path), device="cpu")
         self.mode = self.meta["mode"]
@@ -109,7 +110,7 @@ class TrainedPolicy(Policy):
 def _meta(model_path) -> dict:
     meta_path = Path(model_path).with_name("meta.json")
     if not meta_path.exists():
-        raise FileNotFoundError(f"no meta.json next to {model_path}: pass the model.zip of a train.run folder")
+        raise InvalidArgumentError(f"no meta.json next to {model_path}: pass the model.zip of a train.run folder")
     return json.loads(meta_path.read_text())
 
 

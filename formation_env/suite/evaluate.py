@@ -203,6 +203,7 @@ def evaluate(policies: Sequence[str] | Mapping[str, Callable], scenarios: Sequen
         done = {(r["policy"], r["scenario"], r["seed"]): r for r in read_rows(path)}
         _rewrite_if_torn(path, list(done.values()))
         _check_settings(policies, done, perturbation, path)
+        _check_buildable(policies, scenarios[0], int(seeds[0]), perturbation)
         todo = [(p, s, int(k)) for s in scenarios for p in policies for k in seeds if (p, s, int(k)) not in done]
         with Progress(len(todo), "evaluating", enabled=progress) as bar, path.open("a") as fh:
             for batch in _rows(policies, todo, perturbation, engine):   # in the order they finish
@@ -272,6 +273,16 @@ def _check_settings(policies: Mapping[str, Callable], done: dict, perturbation: 
             raise InvalidArgumentError(
                 f"{path} holds episodes of {name!r} made with other settings:\n  then: {row['policy_settings']}\n"
                 f"  now:  {now}\nUse another --out, another label, or remove that policy's rows.")
+
+
+def _check_buildable(policies: Mapping[str, Callable], scenario_id: str, seed: int, perturbation) -> None:
+    """Build every policy once before any episode runs: a missing extra or model fails now, by name."""
+    sc = perturbation.apply(get_scenario(scenario_id), seed)
+    for name, factory in policies.items():
+        try:
+            factory(sc, seed)
+        except (ImportError, OSError) as exc:
+            raise InvalidArgumentError(f"policy {name!r} cannot be built: {exc}") from None
 
 
 def _rewrite_if_torn(path: Path, rows: list[dict]) -> None:
