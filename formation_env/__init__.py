@@ -33,7 +33,7 @@ from .envs.episode import Episodes
 from .envs.gym_env import FormationEnv
 from .envs.observations import ObservationLayout
 from .envs.options import EnvOptions
-from .envs.pettingzoo_env import FormationParallelEnv, parallel_env
+from .envs.pettingzoo_env import FormationParallelEnv, env, parallel_env
 from .envs.simulate import SimulationResult, simulate
 from .envs.vector_env import FormationVectorEnv
 from .errors import (
@@ -65,7 +65,7 @@ __all__ = [
     "NashNSBParams", "NoEquilibriumError", "ObservationLayout", "Obstacle", "Policy", "PolicyMismatchError",
     "PolicyStep", "RandomObstacles", "Scenario", "ShapeError", "SimulationResult", "StateLayout",
     "StraightLine", "UnknownPolicyError", "UnknownScenarioError", "UnstableSamplingError", "Waypoints",
-    "Perturbation", "compute_metrics", "describe_policy", "episode", "get_scenario", "grid", "line",
+    "Perturbation", "compute_metrics", "describe_policy", "env", "episode", "get_scenario", "grid", "line",
     "list_policies", "list_scenarios",
     "make_policy", "parallel_env", "register", "register_policy", "simulate", "triangle", "wedge",
 ]

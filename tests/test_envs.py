@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from pettingzoo.test import parallel_api_test, parallel_seed_test, render_test
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 from pettingzoo.utils.conversions import parallel_to_aec
 
 import formation_env as fe
@@ -318,3 +318,19 @@ def test_three_dimensional_scenario_through_every_front_end():
     obs, _ = envs.reset(seed=0)
     assert obs.shape == (3, fe.StateLayout(6, 3, 1).dim)
     assert envs.step(np.zeros((3, 6, 3), np.float32))[0].shape == obs.shape
+
+
+def test_the_aec_env_passes_pettingzoos_api_test_and_steps_like_the_parallel_one():
+    sid = "Formation-MovingObstacle-v0"
+    api_test(fe.env(sid), num_cycles=20)
+    aec, par = fe.env(sid), fe.parallel_env(sid)
+    aec.reset(seed=5)
+    obs, _ = par.reset(seed=5)
+    actions = {a: np.full(2, 0.5 * (k % 3 - 1), np.float32) for k, a in enumerate(par.agents)}
+    for agent in aec.agent_iter(max_iter=len(par.agents)):
+        aec.step(actions[agent])
+    obs, rewards, *_ = par.step(actions)
+    for agent in par.agents:
+        np.testing.assert_array_equal(aec.observe(agent), obs[agent])
+        assert aec.rewards[agent] == rewards[agent]
+

@@ -154,3 +154,15 @@ def parallel_env(scenario, **kwargs) -> FormationParallelEnv:
         The options of :class:`~formation_env.envs.options.EnvOptions`; anything else is refused.
     """
     return FormationParallelEnv(scenario, **kwargs)
+
+
+def env(scenario, **kwargs):
+    """The PettingZoo AEC environment of a scenario: :func:`parallel_env` through PettingZoo's
+    ``parallel_to_aec`` converter (agents act in turn; the step happens when the last has acted).
+
+    Parameters are those of :func:`parallel_env`.
+    """
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(scenario, **kwargs))
+
