@@ -22,6 +22,15 @@ def positive(name: str, value: float, *, allow_zero: bool = False) -> float:
     return x
 
 
+def seed_value(name: str, seed):
+    """``seed`` as an int >= 0, or None; anything else (negative, float, bool, str) refused."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidArgumentError(f"{name} must be None or an int >= 0, got {seed!r}")
+    return int(seed)
+
+
 def finite_array(name: str, value, *, shape: tuple | None = None, ndim: int | None = None):
     """Return ``value`` as a float64 array; check shape (``-1`` = any) and finiteness."""
     try:

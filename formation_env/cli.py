@@ -106,13 +106,18 @@ def _write_outputs(plotting, res, sid, avoid, args, out: Path) -> list[Path]:
 
 def _cmd_evaluate(args) -> int:
     from .suite.engines import make_engine
-    from .suite.evaluate import Perturbation, evaluate, resolve_policies
+    from .suite.evaluate import MAX_EPISODES, Perturbation, evaluate, resolve_policies
 
     names = args.policies or default_policies()
     factories, descriptions = resolve_policies(names)
     scenarios = args.scenarios or list_scenarios()
     if args.seeds < 1:
         raise InvalidArgumentError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.first_seed < 0:
+        raise InvalidArgumentError(f"--first-seed must be >= 0, got {args.first_seed}")
+    if len(factories) * len(scenarios) * args.seeds > MAX_EPISODES:      # before a list of seeds is built
+        raise InvalidArgumentError(f"{len(factories) * len(scenarios) * args.seeds:,} episodes asked for; a suite "
+                                   f"holds at most {MAX_EPISODES:,} (split --seeds over --first-seed ranges)")
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     engine = make_engine(args.engine, args.workers, args.address)
     evaluate(factories, scenarios, seeds, args.out, perturbation=Perturbation(), figures=not args.no_figures,

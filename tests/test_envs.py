@@ -334,3 +334,26 @@ def test_the_aec_env_passes_pettingzoos_api_test_and_steps_like_the_parallel_one
         np.testing.assert_array_equal(aec.observe(agent), obs[agent])
         assert aec.rewards[agent] == rewards[agent]
 
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, "ab", True])
+def test_bad_seeds_are_refused_by_name_on_every_front_end(seed):
+    sid = "Formation-MovingObstacle-v0"
+    makers = [lambda: fe.parallel_env(sid).reset(seed=seed), lambda: fe.FormationEnv(sid).reset(seed=seed),
+              lambda: fe.FormationVectorEnv(2, scenario=sid).reset(seed=seed)]
+    if not isinstance(seed, (float, str)):
+        makers.append(lambda: fe.simulate(sid, fe.make_policy("zero", fe.get_scenario(sid)), seed=seed))
+    for make in makers:
+        with pytest.raises((fe.InvalidArgumentError, TypeError), match="seed"):
+            make()
+
+
+def test_the_cli_refuses_negative_seeds_and_huge_suites(capsys, tmp_path):
+    from formation_env.cli import main
+
+    assert main(["run", "Formation-MovingObstacle-v0", "--seed", "-1", "--out", str(tmp_path)]) == 2
+    assert main(["evaluate", "--policies", "zero", "--first-seed", "-5", "--out", str(tmp_path / "e")]) == 2
+    assert main(["evaluate", "--policies", "zero", "--seeds", "100000000", "--out", str(tmp_path / "e")]) == 2
+    err = capsys.readouterr().err
+    assert "seed must be None or an int >= 0, got -1" in err and "--first-seed must be >= 0" in err
+    assert "at most 2,000,000" in err and "Traceback" not in err

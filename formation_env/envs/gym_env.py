@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .._validate import seed_value
 from ..errors import InvalidArgumentError
 from .episode import Episodes
 from .options import check_reset_options, make_options
@@ -72,7 +73,7 @@ class FormationEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         check_reset_options(options)
-        super().reset(seed=seed)
+        super().reset(seed=seed_value("seed", seed))
         self._ep.reset(rngs=[self.np_random])
         return self._ep.state()[0], team_info(self._ep.infos, 0)
 

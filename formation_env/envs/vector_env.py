@@ -16,6 +16,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ..errors import InvalidArgumentError
 from .episode import Episodes
 from .gym_env import check_action_mode, joint_spaces
 from .options import check_reset_options, make_options
@@ -61,10 +62,12 @@ class FormationVectorEnv(VectorEnv):
             seeds = [None] * B
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(B)]
-        else:
+        elif isinstance(seed, (list, tuple, np.ndarray)):
             seeds = list(seed)
             if len(seeds) != B:
-                raise ValueError(f"seed must be an int, None or a list of {B} seeds, got {len(seeds)}")
+                raise InvalidArgumentError(f"seed must be an int, None or a list of {B} seeds, got {len(seeds)}")
+        else:
+            raise InvalidArgumentError(f"seed must be an int >= 0, None or a list of {B} seeds, got {seed!r}")
         self._ep.reset(seeds=seeds)
         self._autoreset[:] = False
         return self._ep.state(), self._infos()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._validate import seed_value
 from ..errors import InvalidArgumentError, ShapeError
 from . import obstacles as obstacle_arrays
 from .dynamics import step as zoh_step
@@ -83,7 +84,7 @@ class BatchCore:
             if rngs is not None:
                 self.rngs[row] = rngs[n]
             elif seeds is not None and seeds[n] is not None:
-                self.rngs[row] = np.random.default_rng(seeds[n])
+                self.rngs[row] = np.random.default_rng(seed_value("seed", seeds[n]))
             elif self.rngs[row] is None:
                 self.rngs[row] = np.random.default_rng()
             rng = self.rngs[row]

@@ -40,12 +40,16 @@ from pathlib import Path
 
 import numpy as np
 
+from .._validate import seed_value
 from ..control.registry import describe_policy, make_policy, parse_policy_spec
 from ..errors import InvalidArgumentError
 from ..progress import Progress
 from ..scenarios import get_scenario
 from .engines import LocalEngine, make_tasks
 from .episode import Perturbation, policy_settings, run_episode, timing
+
+#: the most episodes one suite folder takes (its rows are held in memory: ~3 kB each)
+MAX_EPISODES = 2_000_000
 
 __all__ = ["Perturbation", "evaluate", "policy_settings", "read_rows", "resolve_policies", "run_episode",
            "summarize"]
@@ -187,6 +191,12 @@ def evaluate(policies: Sequence[str] | Mapping[str, Callable], scenarios: Sequen
         descriptions = {**described, **(descriptions or {})}
     if not scenarios or not seeds:
         raise InvalidArgumentError("no scenarios or no seeds to evaluate")
+    for k in seeds:
+        seed_value("an episode seed", k)
+    size = len(policies) * len(scenarios) * len(seeds)
+    if size > MAX_EPISODES:
+        raise InvalidArgumentError(f"{size:,} episodes asked for; a suite holds at most {MAX_EPISODES:,} "
+                                   "(split the seeds over several --out folders or --first-seed ranges)")
     for sid in scenarios:
         get_scenario(sid)  # unknown IDs fail now, with "did you mean", not halfway through
     perturbation = Perturbation() if perturbation is None else perturbation
