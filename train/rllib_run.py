@@ -33,6 +33,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .files import append_row, config_from_data, drop_rows_after, read_json_object, save_folder, whole_folders
+
 ENV_NAME = "formation_env_parallel"   # RLlib's name of the env creator below
 MODULE = "shared"
 
@@ -104,21 +106,7 @@ class RLlibConfig:
 
     @classmethod
     def from_file(cls, path, **overrides) -> RLlibConfig:
-        path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"config {path} is not a file")
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"config {path} is not JSON: {exc}") from None
-        if not isinstance(data, dict):
-            raise ValueError(f"config {path} must hold a JSON object, got {type(data).__name__}")
-        data.update({k: v for k, v in overrides.items() if v is not None})
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown config keys {unknown}; known: {sorted(known)}")
-        return cls(**data)
+        return config_from_data(cls, read_json_object(path), overrides)
 
 
 def make_env(env_config: dict):
@@ -158,58 +146,13 @@ def _shared(agent_id, episode=None, **kwargs) -> str:
 
 def _checkpoints(folder: Path) -> list[tuple[int, Path]]:
     """Whole checkpoints (``iter_<k>`` with its ``progress.json``), oldest first."""
-    found = []
-    for p in folder.glob("iter_*"):
-        if p.is_dir() and p.name[5:].isdigit() and (p / "progress.json").exists():
-            found.append((int(p.name[5:]), p))
-    return sorted(found)
+    return whole_folders(folder, "iter_", "progress.json")
 
 
-def _save(algo, folder: Path, state: dict, keep: int = 2) -> Path:
-    """Checkpoint atomically: a temporary folder renamed once whole; the newest ``keep`` kept."""
-    folder.mkdir(parents=True, exist_ok=True)
-    final = folder / f"iter_{state['iteration']:06d}"
-    tmp = folder / f".tmp_{final.name}_{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    algo.save_to_path(str(tmp))
-    (tmp / "progress.json").write_text(json.dumps(state) + "\n")
-    if final.exists():
-        shutil.rmtree(final)
-    os.replace(tmp, final)
-    for _, old in _checkpoints(folder)[:-keep]:
-        shutil.rmtree(old, ignore_errors=True)
-    return final
-
-
-def _append_row(path: Path, row: dict) -> None:
-    """One CSV row, written whole (header first), fsynced; an earlier torn line is dropped."""
-    head = ",".join(row)
-    line = ",".join(str(v) for v in row.values())
-    if path.exists():
-        text = path.read_text()
-        if text and not text.endswith("\n"):
-            text = text[: text.rfind("\n") + 1]
-            path.write_text(text)
-    else:
-        path.write_text(head + "\n")
-    with path.open("a") as fh:
-        fh.write(line + "\n")
-        fh.flush()
-        os.fsync(fh.fileno())
-
-
-def _truncate_rows(path: Path, iteration: int) -> None:
-    """Drop the rows of iterations after ``iteration`` (and a torn last line), atomically."""
-    if not path.exists():
-        return
-    lines = path.read_text().split("\n")
-    if not lines[0].startswith("iteration,"):          # torn before its header was whole
-        path.unlink()
-        return
-    keep = [lines[0]] + [ln for ln in lines[1:-1] if ln and int(ln.split(",", 1)[0]) <= iteration]
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text("\n".join(keep) + "\n")
-    os.replace(tmp, path)
+def _save(algo, folder: Path, state: dict) -> Path:
+    """Checkpoint atomically (:func:`train.files.save_folder`): RLlib's own checkpoint and ``progress.json``."""
+    return save_folder(folder, f"iter_{state['iteration']:06d}", lambda tmp: algo.save_to_path(str(tmp)),
+                       "progress.json", state, prefix="iter_")
 
 
 def _result_numbers(result: dict) -> tuple[int, float]:
@@ -251,14 +194,14 @@ def train(cfg: RLlibConfig, out, *, resume: bool = False, progress: bool = True,
         if resume and found:
             algo.restore_from_path(str(found[-1][1]))
             state = json.loads((found[-1][1] / "progress.json").read_text())
-        _truncate_rows(out / "train.csv", state["iteration"])         # rows after it are trained again
+        drop_rows_after(out / "train.csv", state["iteration"])        # rows after it are trained again
         (out / "config.json").write_text(config_text)
         t0, first = time.perf_counter(), state["iteration"]
         while state["iteration"] < cfg.iterations:
             t_it = time.perf_counter()
             steps, ret = _result_numbers(algo.train())
             state = {"iteration": state["iteration"] + 1, "env_steps": steps}
-            _append_row(out / "train.csv", {"iteration": state["iteration"], "env_steps": steps,
+            append_row(out / "train.csv", {"iteration": state["iteration"], "env_steps": steps,
                                             "episode_return_mean": ret,
                                             "seconds": round(time.perf_counter() - t_it, 3)})
             if state["iteration"] % cfg.checkpoint_every == 0 or state["iteration"] == cfg.iterations:

@@ -22,8 +22,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
-import shutil
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,6 +35,7 @@ from formation_env.progress import Progress
 
 from . import bc
 from .adapters import MODES, FormationSB3VecEnv
+from .files import config_from_data, drop_rows_after, read_json_object, save_folder, whole_folders
 from .held_out import HeldOutEval, reference_score
 
 ALGOS = {"ppo": PPO, "sac": SAC}
@@ -105,21 +104,7 @@ class TrainConfig:
 
     @classmethod
     def from_file(cls, path, **overrides) -> TrainConfig:
-        path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"config {path} is not a file")
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"config {path} is not JSON: {exc}") from None
-        if not isinstance(data, dict):
-            raise ValueError(f"config {path} must hold a JSON object, got {type(data).__name__}")
-        data.update({k: v for k, v in overrides.items() if v is not None})
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown config keys {unknown}; known: {sorted(known)}")
-        return cls(**data)
+        return config_from_data(cls, read_json_object(path), overrides)
 
 
 class ProgressBar(BaseCallback):
@@ -150,11 +135,7 @@ def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, re
 
 def checkpoints(folder: Path) -> list[tuple[int, Path]]:
     """Whole checkpoints ``step_<n>/`` (their ``state.json`` is written last), oldest first."""
-    found = []
-    for p in Path(folder).glob("step_*"):
-        if p.is_dir() and p.name[5:].isdigit() and (p / "state.json").exists():
-            found.append((int(p.name[5:]), p))
-    return sorted(found)
+    return whole_folders(folder, "step_", "state.json")
 
 
 class RolloutCheckpoint(BaseCallback):
@@ -191,24 +172,16 @@ class RolloutCheckpoint(BaseCallback):
 
 def save_checkpoint(model, folder: Path, normalize, replay_buffer: bool, keep: int = 2) -> Path:
     """Write ``folder/step_<n>/`` atomically (see :class:`RolloutCheckpoint`)."""
-    folder.mkdir(parents=True, exist_ok=True)
+    def write(tmp: Path) -> None:
+        tmp.mkdir()
+        model.save(str(tmp / "model.zip"))
+        if normalize is not None:
+            normalize.save(str(tmp / "vecnormalize.pkl"))
+        if replay_buffer:
+            model.save_replay_buffer(str(tmp / "replay_buffer.pkl"))
+
     n = int(model.num_timesteps)
-    final = folder / f"step_{n}"
-    tmp = folder / f".tmp_step_{n}_{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    model.save(str(tmp / "model.zip"))
-    if normalize is not None:
-        normalize.save(str(tmp / "vecnormalize.pkl"))
-    if replay_buffer:
-        model.save_replay_buffer(str(tmp / "replay_buffer.pkl"))
-    (tmp / "state.json").write_text(json.dumps({"steps": n}) + "\n")
-    if final.exists():
-        shutil.rmtree(final)
-    os.replace(tmp, final)
-    for _, old in checkpoints(folder)[:-keep]:
-        shutil.rmtree(old, ignore_errors=True)
-    return final
+    return save_folder(folder, f"step_{n}", write, "state.json", {"steps": n}, prefix="step_", keep=keep)
 
 
 def _load_newest(ckpt_dir: Path, Algo, venv, cfg):
@@ -226,17 +199,6 @@ def _load_newest(ckpt_dir: Path, Algo, venv, cfg):
         except Exception as exc:  # noqa: BLE001 - any damage to one checkpoint: try the one before
             errors.append(f"{path.name}: {type(exc).__name__}: {exc}")
     raise FileNotFoundError(f"no checkpoint in {ckpt_dir} loads: " + "; ".join(errors or ["none there"]))
-
-
-def _trim_eval_rows(path: Path, steps: int) -> None:
-    """Drop eval.csv's rows after ``steps`` (made by the run a resume replaces) and a torn last line."""
-    if not path.exists():
-        return
-    lines = path.read_text().split("\n")
-    keep = [lines[0]] + [ln for ln in lines[1:-1] if ln and int(float(ln.split(",", 1)[0])) <= steps]
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text("\n".join(keep) + "\n")
-    os.replace(tmp, path)
 
 
 def train(cfg: TrainConfig, out, *, resume: bool = False, progress: bool = True):
@@ -274,7 +236,7 @@ rollout is dropped).
         model, env, steps, skipped = _load_newest(ckpt_dir, Algo, venv, cfg)
         for why in skipped:
             print(f"train.run: skipped a damaged checkpoint ({why})", file=sys.stderr)
-        _trim_eval_rows(out / "eval.csv", steps)
+        drop_rows_after(out / "eval.csv", steps)        # the rows a killed run made after it
     else:
         out.mkdir(parents=True, exist_ok=True)
         env = VecNormalize(venv, gamma=cfg.algo_kwargs.get("gamma", 0.99)) if cfg.normalize else venv

@@ -19,27 +19,24 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import sys
 from pathlib import Path
+
+from .files import config_from_data, read_json_object
 
 
 def load_config(path, **overrides):
     """The SB3 :class:`~train.run.TrainConfig` or the :class:`~train.rllib_run.RLlibConfig` in ``path``."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"config {path} is not a file")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"config {path} is not JSON: {exc}") from None
-    if isinstance(data, dict) and data.get("library") == "rllib":
+    data = read_json_object(path)
+    if data.get("library") == "rllib":
         from .rllib_run import RLlibConfig
 
-        return RLlibConfig.from_file(path, seed=overrides.get("seed"), iterations=overrides.get("iterations"))
+        return config_from_data(RLlibConfig, data, {"seed": overrides.get("seed"),
+                                                    "iterations": overrides.get("iterations")})
     from .run import TrainConfig
 
-    return TrainConfig.from_file(path, seed=overrides.get("seed"), total_steps=overrides.get("total_steps"))
+    return config_from_data(TrainConfig, data, {"seed": overrides.get("seed"),
+                                                "total_steps": overrides.get("total_steps")})
 
 
 def run_folder(out, config_path, seed: int) -> Path:

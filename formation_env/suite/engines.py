@@ -48,11 +48,16 @@ class Task:
     scenario: Scenario | None = None   # travels only for a scenario registered in the caller alone
 
 
+def task_rows(task: Task) -> Iterator[dict]:
+    """The rows of a task's episodes, one by one."""
+    for seed in task.seeds:
+        yield episode(task.policy, task.scenario_id, seed, task.perturbation, scenario=task.scenario)
+
+
 def run_task(task: Task) -> list[dict]:
     """The rows of a task's episodes (what a worker runs)."""
     one_thread()
-    return [episode(task.policy, task.scenario_id, s, task.perturbation, scenario=task.scenario)
-            for s in task.seeds]
+    return list(task_rows(task))
 
 
 def one_thread() -> None:
@@ -111,8 +116,7 @@ class LocalEngine:
         """Each task's rows as it finishes (in this process: each episode's row as it ends)."""
         if self.workers == 1:
             for task in tasks:
-                for seed in task.seeds:
-                    yield [episode(task.policy, task.scenario_id, seed, task.perturbation, scenario=task.scenario)]
+                yield from ([row] for row in task_rows(task))
             return
         import multiprocessing
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait

@@ -298,7 +298,7 @@ def _check_buildable(policies: Mapping[str, Callable], scenario_id: str, seed: i
 def _rewrite_if_torn(path: Path, rows: list[dict]) -> None:
     """Drop a torn last line so that appending starts on a fresh line."""
     if path.exists() and path.stat().st_size and not path.read_bytes().endswith(b"\n"):
-        path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+        _write_atomic(path, "".join(json.dumps(r) + "\n" for r in rows))   # a kill now loses no row
 
 
 # ------------------------------------------------------------------ summary
