@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from formation_env import NASH_NSB_PRESETS, InvalidArgumentError, NashNSBBCPolicy, Policy, PolicyStep
+from formation_env import NASH_NSB_PRESETS, ArgumentTypeError, InvalidArgumentError, NashNSBBCPolicy, Policy, PolicyStep
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,7 @@ class CBFSafetyFilter:
         self.scenario = scenario
         self.params = CBFParams() if params is None else params
         if not isinstance(self.params, CBFParams):
-            raise TypeError(f"params must be a CBFParams, got {type(params).__name__}")
+            raise ArgumentTypeError(f"params must be a CBFParams, got {type(params).__name__}")
         self._qp = _solver()
         #: largest slack of the last call, per batch row (0 when every barrier was met)
         self.last_slack = np.zeros(0)
@@ -165,8 +165,8 @@ class NashCBFPolicy(Policy):
 
     def __init__(self, scenario, params: CBFParams | None = None) -> None:
         super().__init__(scenario)
-        self.nominal = NashNSBBCPolicy(scenario, params=NASH_NSB_PRESETS["nash"])
-        self.safety = CBFSafetyFilter(scenario, params)
+        self.nominal = NashNSBBCPolicy(self.scenario, params=NASH_NSB_PRESETS["nash"])
+        self.safety = CBFSafetyFilter(self.scenario, params)
 
     def reset(self) -> None:
         self.nominal.reset()

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formation_env import InvalidArgumentError, Policy, PolicyStep
+from formation_env import ArgumentTypeError, InvalidArgumentError, Policy, PolicyStep
 
 
 @dataclass(frozen=True)
@@ -66,9 +66,10 @@ class ConsensusAPFPolicy(Policy):
 
     def __init__(self, scenario, params: ConsensusAPFParams | None = None) -> None:
         super().__init__(scenario)
+        scenario = self.scenario  # a registered ID resolved
         self.params = ConsensusAPFParams() if params is None else params
         if not isinstance(self.params, ConsensusAPFParams):
-            raise TypeError(f"params must be a ConsensusAPFParams, got {type(params).__name__}")
+            raise ArgumentTypeError(f"params must be a ConsensusAPFParams, got {type(params).__name__}")
         f = scenario.formation
         pin = np.zeros(f.n_vehicles)
         pin[f.leader] = scenario.leader_weight

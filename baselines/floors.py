@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from formation_env import Policy, PolicyStep
+from formation_env._validate import seed_value
 
 
 class ZeroPolicy(Policy):
@@ -33,9 +34,7 @@ class RandomPolicy(Policy):
 
     def __init__(self, scenario, seed: int | None = 0) -> None:
         super().__init__(scenario)
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
-            raise TypeError(f"seed must be an int or None, got {seed!r}")
-        self.seed = seed
+        self.seed = seed_value("seed", seed)
         self.reset()
 
     def reset(self) -> None:

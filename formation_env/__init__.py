@@ -37,6 +37,7 @@ from .envs.pettingzoo_env import FormationParallelEnv, env, parallel_env
 from .envs.simulate import SimulationResult, simulate
 from .envs.vector_env import FormationVectorEnv
 from .errors import (
+    ArgumentTypeError,
     DisconnectedGraphError,
     FormationEnvError,
     InvalidArgumentError,
@@ -59,7 +60,7 @@ from .suite.episode import Perturbation, episode
 __version__ = "0.2.0.dev0"
 
 __all__ = [
-    "Circle", "DisconnectedGraphError", "EnvOptions", "Episodes", "Formation", "FormationEnv",
+    "ArgumentTypeError", "Circle", "DisconnectedGraphError", "EnvOptions", "Episodes", "Formation", "FormationEnv",
     "FormationEnvError", "FormationGame", "FormationParallelEnv", "FormationVectorEnv", "FunctionPolicy",
     "GameSolution", "InvalidArgumentError", "NASH_NSB_PRESETS", "NSBParams", "NashNSBBCPolicy",
     "NashNSBParams", "NoEquilibriumError", "ObservationLayout", "Obstacle", "Policy", "PolicyMismatchError",

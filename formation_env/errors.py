@@ -18,6 +18,10 @@ class InvalidArgumentError(FormationEnvError, ValueError):
     """An argument has the right type but a value outside what is allowed."""
 
 
+class ArgumentTypeError(FormationEnvError, TypeError):
+    """An argument has the wrong type (a str where a number is expected, a dict for a dataclass)."""
+
+
 class ShapeError(FormationEnvError, ValueError):
     """An array has the wrong shape."""
 
@@ -49,12 +53,12 @@ def did_you_mean(name: str, choices: Iterable[str]) -> str:
 
 
 def reject_unknown(kind: str, given: Iterable[str], allowed: Iterable[str]) -> None:
-    """Raise ``TypeError`` naming every unknown keyword and the allowed ones."""
+    """Raise :class:`ArgumentTypeError` naming every unknown keyword and the allowed ones."""
     allowed = sorted(allowed)
     unknown = sorted(set(given) - set(allowed))
     if unknown:
         hints = "".join(did_you_mean(u, allowed) for u in unknown)
-        raise TypeError(
+        raise ArgumentTypeError(
             f"unknown {kind} {', '.join(map(repr, unknown))}; "
             f"expected one of {', '.join(allowed)}.{hints}"
         )

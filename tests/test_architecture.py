@@ -18,7 +18,7 @@ PKG = Path(__file__).resolve().parents[1] / "formation_env"
 ALLOWED = {
     "sim": {"sim"},
     "scenarios": {"sim", "scenarios"},
-    "control": {"sim", "control"},
+    "control": {"sim", "scenarios", "control"},  # a policy may be built from a registered ID
     "envs": {"sim", "scenarios", "control", "envs"},
     "suite": {"sim", "scenarios", "control", "envs", "suite"},
 }

@@ -220,7 +220,7 @@ def test_bad_input():
         fe.parallel_env("Formation-MovingObstacle-v0", render_mode="ascii")
     genv = gym.make("Formation-MovingObstacle-v0").unwrapped
     genv.reset(seed=0)
-    with pytest.raises(ValueError, match=r"shape \(1, 10, 2\)"):
+    with pytest.raises(ValueError, match=r"action must have shape \(10, 2\) \(vehicles, axes\), got \(10, 3\)"):
         genv.step(np.zeros((10, 3)))
     venv = gym.make_vec("Formation-MovingObstacle-v0", num_envs=2, vectorization_mode="vector_entry_point")
     venv.reset(seed=0)

@@ -129,7 +129,7 @@ def test_simulate_bad_input():
         fe.simulate(3, fe.NashNSBBCPolicy(sc))
     with pytest.raises(fe.PolicyMismatchError, match="dt 0.1 vs 0.05"):
         fe.simulate(fe.get_scenario("Formation-Free-v0", dt=0.05), fe.NashNSBBCPolicy(sc))
-    with pytest.raises(TypeError, match="seed"):
+    with pytest.raises(fe.FormationEnvError, match="seed"):
         fe.simulate(sc, fe.NashNSBBCPolicy(sc), seed=1.5)
     with pytest.raises(ValueError, match="accelerations"):
         fe.simulate(sc, lambda s: np.zeros(3))
@@ -172,9 +172,30 @@ def test_no_episode_starts_in_a_collision():
         p, _ = sc.initial_state(np.random.default_rng(seed))
         d = np.linalg.norm(p[:, None] - p[None], axis=-1)[~np.eye(10, dtype=bool)]
         assert d.min() >= 2 * sc.vehicle_radius + INITIAL_GAP
-    with pytest.raises(ValueError, match="init_noise"):
-        fe.get_scenario("Formation-Free-v0", init_noise=0.01, formation=fe.triangle(4, 0.1)).initial_state(
-            np.random.default_rng(0))
+    with pytest.raises(fe.InvalidArgumentError, match="slots of vehicles 0 and 1 are 0.1 m apart"):
+        fe.get_scenario("Formation-Free-v0", init_noise=0.01, formation=fe.triangle(4, 0.1))   # they touch
+    tight = fe.get_scenario("Formation-Free-v0", init_noise=0.02, formation=fe.triangle(4, 0.21))  # < 0.3 m always
+    with pytest.raises(fe.InvalidArgumentError, match="init_noise"):                    # no draw keeps 0.1 m
+        tight.initial_state(np.random.default_rng(0))
+
+
+def test_no_episode_starts_on_an_obstacle():
+    ob = fe.Obstacle((0.0, 0.6), 0.3)                      # 0.05 m from the leader's surface
+    with pytest.raises(fe.InvalidArgumentError, match="obstacles.0. is .* from vehicle 0 at t = 0"):
+        fe.get_scenario("Formation-StaticObstacle-v0", obstacles=(ob,), formation=fe.triangle(4, 1.0),
+                        reference=fe.StraightLine((0.0, 0.0), (1.0, 0.0)), init_noise=0.0, vehicle_radius=0.25)
+    sc = fe.get_scenario("Formation-Free-v0", obstacles=(fe.Obstacle((0.0, 0.9), 0.3),))   # noise 0.5: redrawn
+    for seed in range(100):
+        p, _ = sc.initial_state(np.random.default_rng(seed))
+        assert (np.linalg.norm(p - (0.0, 0.9), axis=1) - 0.3 - sc.vehicle_radius).min() >= 0.1
+    ro = fe.RandomObstacles(count=3, x=(-2.0, 2.0), y=(-2.0, 2.0), radius=(0.3, 0.6), gap=0.0)
+    rs = fe.get_scenario("Formation-RandomObstacles-v0", random_obstacles=ro)
+    for seed in range(50):                                  # drawn around the start, never on it
+        real = rs.realize(np.random.default_rng(seed))
+        p, _ = real.initial_state(np.random.default_rng(seed))
+        for ob in real.obstacles:
+            if ob.appear_time == 0:
+                assert (np.linalg.norm(p - ob.center, axis=1) - ob.radius - rs.vehicle_radius).min() >= 0.1
 
 
 def test_random_obstacles_start_again_when_the_first_ones_leave_no_room():

@@ -15,7 +15,7 @@ import torch as th
 from formation_env.progress import Progress
 
 
-def collect(env, samples: int, *, progress: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def collect(env, samples: int, *, progress: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``samples`` (observation, reference action) pairs from the reference driving ``env``."""
     base = env.unwrapped              # the FormationSB3VecEnv under any SB3 wrappers
     obs = env.reset()
@@ -31,7 +31,7 @@ def collect(env, samples: int, *, progress: bool = True) -> tuple[np.ndarray, np
 
 
 def clone(model, obs: np.ndarray, actions: np.ndarray, *, epochs: int = 10, batch_size: int = 256,
-          lr: float = 1e-3, seed: int = 0, progress: bool = True) -> list[float]:
+          lr: float = 1e-3, seed: int = 0, progress: bool | None = None) -> list[float]:
     """Fit ``model``'s policy to (obs, actions); returns the mean loss of every epoch."""
     gen = np.random.default_rng(seed)
     policy = model.policy

@@ -13,18 +13,20 @@ import shutil
 from collections.abc import Callable
 from pathlib import Path
 
+from formation_env.errors import InvalidArgumentError
+
 
 def read_json_object(path) -> dict:
-    """The JSON object in ``path``, or a ``ValueError`` saying what the file is instead."""
+    """The JSON object in ``path``, or an ``InvalidArgumentError`` saying what the file is instead."""
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"config {path} is not a file")
+        raise InvalidArgumentError(f"config {path} is not a file")
     try:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
-        raise ValueError(f"config {path} is not JSON: {exc}") from None
+        raise InvalidArgumentError(f"config {path} is not JSON: {exc}") from None
     if not isinstance(data, dict):
-        raise ValueError(f"config {path} must hold a JSON object, got {type(data).__name__}")
+        raise InvalidArgumentError(f"config {path} must hold a JSON object, got {type(data).__name__}")
     return data
 
 
@@ -34,7 +36,7 @@ def config_from_data(cls, data: dict, overrides: dict):
     known = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - known)
     if unknown:
-        raise ValueError(f"unknown config keys {unknown}; known: {sorted(known)}")
+        raise InvalidArgumentError(f"unknown config keys {unknown}; known: {sorted(known)}")
     return cls(**data)
 
 

@@ -33,6 +33,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from formation_env.errors import FormationEnvError, InvalidArgumentError
+
 from .files import append_row, config_from_data, drop_rows_after, read_json_object, save_folder, whole_folders
 
 ENV_NAME = "formation_env_parallel"   # RLlib's name of the env creator below
@@ -83,23 +85,23 @@ class RLlibConfig:
 
     def __post_init__(self) -> None:
         if self.library != "rllib":
-            raise ValueError(f"library must be 'rllib' in an RLlib config, got {self.library!r}")
+            raise InvalidArgumentError(f"library must be 'rllib' in an RLlib config, got {self.library!r}")
         for name in ("iterations", "train_batch_size", "minibatch_size", "num_epochs", "checkpoint_every",
                      "num_envs_per_env_runner"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name} must be an int >= 1, got {v!r}")
+                raise InvalidArgumentError(f"{name} must be an int >= 1, got {v!r}")
         for name in ("num_env_runners", "seed"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise ValueError(f"{name} must be an int >= 0, got {v!r}")
+                raise InvalidArgumentError(f"{name} must be an int >= 0, got {v!r}")
         for name in ("lr", "gamma", "collision_penalty"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
-                raise ValueError(f"{name} must be a number >= 0, got {v!r}")
+                raise InvalidArgumentError(f"{name} must be a number >= 0, got {v!r}")
         if not (isinstance(self.hidden, list) and self.hidden
                 and all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in self.hidden)):
-            raise ValueError(f"hidden must be a non-empty list of ints >= 1, got {self.hidden!r}")
+            raise InvalidArgumentError(f"hidden must be a non-empty list of ints >= 1, got {self.hidden!r}")
         import formation_env as fe
 
         fe.get_scenario(self.scenario)                       # an unknown ID fails now
@@ -176,8 +178,9 @@ def train(cfg: RLlibConfig, out, *, resume: bool = False, progress: bool = True,
         now = dataclasses.asdict(cfg)
         changed = sorted(k for k in set(then) | set(now) if k != "iterations" and then.get(k) != now.get(k))
         if changed:
-            raise ValueError(f"{out} was made with another config ({changed} differ from {out / 'config.json'}); "
-                             "resume it with that one (only iterations may change), or use another --out")
+            raise InvalidArgumentError(f"{out} was made with another config ({changed} differ from "
+                                       f"{out / 'config.json'}); resume it with that one (only iterations "
+                                       "may change), or use another --out")
     elif resume:
         raise FileNotFoundError(f"--resume: {out} holds no run")
     found = _checkpoints(out / "checkpoints")
@@ -245,7 +248,7 @@ def main(argv=None) -> int:
                                     num_env_runners=args.num_env_runners)
         out = Path(args.out or Path("runs") / Path(args.config).stem)
         meta = train(cfg, out, resume=args.resume, progress=not args.no_progress, address=args.address)
-    except (ValueError, KeyError, FileNotFoundError, FileExistsError) as exc:
+    except (FormationEnvError, ValueError, KeyError, FileNotFoundError, FileExistsError) as exc:
         print(f"train.rllib_run: error: {exc}", file=sys.stderr)
         return 2
     print(f"trained {meta['iteration']} iterations ({meta['env_steps']} env steps); wrote {out}/model")

@@ -31,10 +31,13 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+import formation_env as fe
+from formation_env._validate import flag, integer, positive, text
+from formation_env.errors import ArgumentTypeError, FormationEnvError, InvalidArgumentError
 from formation_env.progress import Progress
 
 from . import bc
-from .adapters import MODES, FormationSB3VecEnv
+from .adapters import MODES, OBSERVATIONS, REWARDS, FormationSB3VecEnv
 from .files import config_from_data, drop_rows_after, read_json_object, save_folder, whole_folders
 from .held_out import HeldOutEval, reference_score
 
@@ -92,15 +95,27 @@ class TrainConfig:
     algo_kwargs: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.algo not in ALGOS:
-            raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {self.algo!r}")
-        if self.mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        for name, allowed in (("algo", sorted(ALGOS)), ("mode", MODES), ("observation", OBSERVATIONS),
+                              ("reward", REWARDS)):
+            if getattr(self, name) not in allowed:
+                raise InvalidArgumentError(f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}")
+        fe.get_scenario(text("scenario", self.scenario))   # an unknown ID fails now, with the closest ones
+        for name in ("num_envs", "total_steps", "eval_every", "checkpoint_every", "bc_epochs"):
+            integer(name, getattr(self, name), low=1)
+        integer("seed", self.seed, low=0)
+        integer("bc_samples", self.bc_samples, low=0)
+        if not isinstance(self.eval_seeds, list) or not self.eval_seeds:
+            raise ArgumentTypeError(f"eval_seeds must be a non-empty list of ints >= 0, got {self.eval_seeds!r}")
+        for k, s in enumerate(self.eval_seeds):
+            integer(f"eval_seeds[{k}]", s, low=0)
+        positive("collision_penalty", self.collision_penalty, allow_zero=True)
+        positive("residual_scale", self.residual_scale)
+        flag("normalize", self.normalize)
+        if not isinstance(self.algo_kwargs, dict):
+            raise ArgumentTypeError(f"algo_kwargs must be a JSON object, got {self.algo_kwargs!r}")
         if self.bc_samples and self.mode == "residual":
-            raise ValueError("behaviour cloning warm-starts joint or shared control; the reference's residual is 0")
-        for name in ("num_envs", "total_steps", "eval_every", "checkpoint_every"):
-            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
-                raise ValueError(f"{name} must be an int >= 1, got {getattr(self, name)!r}")
+            raise InvalidArgumentError("behaviour cloning warm-starts joint or shared control; the reference's "
+                                       "residual is 0")
 
     @classmethod
     def from_file(cls, path, **overrides) -> TrainConfig:
@@ -110,7 +125,7 @@ class TrainConfig:
 class ProgressBar(BaseCallback):
     """formation_env's progress bar over the run's time steps."""
 
-    def __init__(self, total: int, enabled: bool = True) -> None:
+    def __init__(self, total: int, enabled: bool | None = None) -> None:
         super().__init__()
         self.total, self.enabled, self._bar = total, enabled, None
 
@@ -201,7 +216,7 @@ def _load_newest(ckpt_dir: Path, Algo, venv, cfg):
     raise FileNotFoundError(f"no checkpoint in {ckpt_dir} loads: " + "; ".join(errors or ["none there"]))
 
 
-def train(cfg: TrainConfig, out, *, resume: bool = False, progress: bool = True):
+def train(cfg: TrainConfig, out, *, resume: bool = False, progress: bool | None = None):
     """Run (or resume) ``cfg`` in folder ``out``; returns the trained model.
 
     ``resume`` continues from the newest whole checkpoint (older ones if it is damaged), with
@@ -291,13 +306,15 @@ def main(argv=None) -> int:
     ap.add_argument("--total-steps", type=int)
     ap.add_argument("--seed", type=int)
     ap.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
-    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--no-progress", action="store_true", help="never draw the progress bar")
+    ap.add_argument("--progress", action="store_true", help="draw it even off a terminal (default: only on one)")
     args = ap.parse_args(argv)
     out = Path(args.out or Path("runs") / Path(args.config).stem)
     try:
         cfg = TrainConfig.from_file(args.config, total_steps=args.total_steps, seed=args.seed)
-        model = train(cfg, out, resume=args.resume, progress=not args.no_progress)
-    except (ValueError, FileNotFoundError, FileExistsError) as exc:
+        progress = False if args.no_progress else (True if args.progress else None)   # None: on a terminal
+        model = train(cfg, out, resume=args.resume, progress=progress)
+    except (FormationEnvError, ValueError, FileNotFoundError, FileExistsError) as exc:
         print(f"train.run: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

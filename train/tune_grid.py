@@ -22,6 +22,8 @@ import functools
 import sys
 from pathlib import Path
 
+from formation_env.errors import FormationEnvError
+
 from .files import config_from_data, read_json_object
 
 
@@ -131,7 +133,7 @@ def main(argv=None) -> int:
         folders = run_grid(args.configs, args.seeds, args.out, address=args.address,
                            cpus_per_trial=args.cpus_per_trial, total_steps=args.total_steps,
                            iterations=args.iterations)
-    except (ValueError, FileNotFoundError, FileExistsError, RuntimeError) as exc:
+    except (FormationEnvError, ValueError, FileNotFoundError, FileExistsError, RuntimeError) as exc:
         print(f"train.tune_grid: error: {exc}", file=sys.stderr)
         return 2
     for f in folders:

@@ -38,7 +38,7 @@ import scipy.integrate
 import scipy.linalg
 
 from .._validate import positive
-from ..errors import InvalidArgumentError, NoEquilibriumError
+from ..errors import ArgumentTypeError, InvalidArgumentError, NoEquilibriumError
 from ..sim.dynamics import zoh_matrices
 from ..sim.formation import Formation
 
@@ -305,7 +305,7 @@ class FormationGame:
     def __init__(self, formation: Formation, horizon: float = 10.0, *, leader_weight: float = 5.0,
                  leader_terminal_weight: float = 5.0, control_weight=1.0) -> None:
         if not isinstance(formation, Formation):
-            raise TypeError(f"formation must be a Formation, got {type(formation).__name__}")
+            raise ArgumentTypeError(f"formation must be a Formation, got {type(formation).__name__}")
         self.formation = formation
         self.horizon = positive("horizon", horizon)
         self.leader_weight = positive("leader_weight", leader_weight, allow_zero=True)

@@ -35,8 +35,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import positive
-from ..errors import InvalidArgumentError, UnstableSamplingError
+from .._validate import flag, positive
+from ..errors import ArgumentTypeError, InvalidArgumentError, UnstableSamplingError
 from ..sim.dynamics import step as zoh_step
 from ..sim.state import batch_mask
 from .game import FormationGame
@@ -107,10 +107,9 @@ class NashNSBParams:
             object.__setattr__(self, "vehicle_safety_distance",
                                positive("vehicle_safety_distance", self.vehicle_safety_distance))
         if not isinstance(self.nsb, NSBParams):
-            raise TypeError(f"nsb must be an NSBParams, got {type(self.nsb).__name__}")
+            raise ArgumentTypeError(f"nsb must be an NSBParams, got {type(self.nsb).__name__}")
         for name in ("saturate", "allow_unstable", "broadcast_reference_acceleration"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
+            flag(name, getattr(self, name))
 
     def safety_radius(self, obs_r):
         """Safety radius ``d`` [m] of obstacles of radius ``obs_r`` in this avoidance mode.
@@ -180,10 +179,11 @@ class NashNSBBCPolicy(Policy):
     def __init__(self, scenario, avoid: str | None = None, *, params: NashNSBParams | None = None,
                  nsb: NSBParams | None = None, saturate: bool | None = None) -> None:
         super().__init__(scenario)
+        scenario = self.scenario  # a registered ID resolved
         if params is None:
             params = scenario_params(scenario)
         elif not isinstance(params, NashNSBParams):
-            raise TypeError(f"params must be a NashNSBParams, got {type(params).__name__}")
+            raise ArgumentTypeError(f"params must be a NashNSBParams, got {type(params).__name__}")
         changes = {k: v for k, v in (("avoid", avoid), ("nsb", nsb), ("saturate", saturate)) if v is not None}
         self.params = dataclasses.replace(params, **changes) if changes else params
         self.avoid, self.nsb, self.saturate = self.params.avoid, self.params.nsb, bool(self.params.saturate)

@@ -61,7 +61,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import positive
+from .._validate import flag, positive
 from ..errors import InvalidArgumentError
 from .nsb_smooth import smooth_command
 
@@ -136,8 +136,7 @@ class NSBParams:
         positive("cluster_gap", self.cluster_gap, allow_zero=True)
         if self.lookahead is not None:
             positive("lookahead", self.lookahead, allow_zero=True)
-        if not isinstance(self.enclose_clusters, (bool, np.bool_)):
-            raise TypeError(f"enclose_clusters must be a bool, got {self.enclose_clusters!r}")
+        flag("enclose_clusters", self.enclose_clusters)
         if self.activation not in ACTIVATIONS:
             raise InvalidArgumentError(f"activation must be one of {ACTIVATIONS}, got {self.activation!r}")
         if self.level not in LEVELS:

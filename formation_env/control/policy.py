@@ -14,7 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import PolicyMismatchError, ShapeError
+from .._validate import finite_array
+from ..errors import ArgumentTypeError, PolicyMismatchError, ShapeError
+from ..scenarios.registry import resolve_scenario
 from ..sim.scenario import Scenario
 from ..sim.state import StateLayout
 
@@ -69,18 +71,16 @@ class Policy(abc.ABC):
 
     Parameters
     ----------
-    scenario : Scenario
-        The scenario the policy is built for; its team, dt and u_max fix what the policy
-        may be used on (:meth:`check_scenario`).
+    scenario : Scenario or str
+        The scenario the policy is built for (or its registered ID); its team, dt and u_max
+        fix what the policy may be used on (:meth:`check_scenario`).
     """
 
     #: short description shown in the evaluation reports
     description = ""
 
-    def __init__(self, scenario: Scenario) -> None:
-        if not isinstance(scenario, Scenario):
-            raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
-        self.scenario = scenario
+    def __init__(self, scenario: Scenario | str) -> None:
+        self.scenario = scenario = resolve_scenario(scenario)
         f = scenario.formation
         self.layout = StateLayout(f.n_vehicles, f.dim, scenario.n_obstacle_slots)
         #: label of the policy in results (its registry name when made by ``make_policy``)
@@ -154,7 +154,7 @@ class FunctionPolicy(Policy):
     def __init__(self, scenario: Scenario, fn) -> None:
         super().__init__(scenario)
         if not callable(fn):
-            raise TypeError(f"policy must be a Policy or a callable, got {type(fn).__name__}")
+            raise ArgumentTypeError(f"policy must be a Policy or a callable, got {type(fn).__name__}")
         self.fn = fn
         self.name = getattr(fn, "__name__", type(fn).__name__)
 
@@ -164,12 +164,7 @@ class FunctionPolicy(Policy):
 
     def _act(self, states):
         B, N, m = states.shape[0], self.layout.n, self.layout.m
-        raw = self.fn(states)
-        try:
-            u = np.asarray(raw, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise TypeError(f"the policy function must return an array of real numbers, got "
-                            f"{type(raw).__name__}") from None
+        u = finite_array("the policy function's output", self.fn(states))  # no complex, bool or str
         if u.shape == (N, m) and B == 1:
             u = u[None]
         if u.shape != (B, N, m):

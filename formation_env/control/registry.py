@@ -20,7 +20,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 
-from ..errors import InvalidArgumentError, UnknownPolicyError, did_you_mean
+from .._validate import seed_value
+from ..errors import ArgumentTypeError, InvalidArgumentError, UnknownPolicyError, did_you_mean
+from ..scenarios.registry import resolve_scenario
 from .policy import Policy
 
 ENTRY_POINT_GROUP = "formation_env.policies"
@@ -57,7 +59,7 @@ def register_policy(name: str, factory: Callable, description: str = "", *, take
     if not isinstance(name, str) or not name or any(c in name for c in "=: \t\n"):
         raise InvalidArgumentError(f"policy names are non-empty strings without '=', ':' or spaces, got {name!r}")
     if not callable(factory):
-        raise TypeError(f"factory must be callable, got {type(factory).__name__}")
+        raise ArgumentTypeError(f"factory must be callable, got {type(factory).__name__}")
     if name in _POLICIES:
         raise InvalidArgumentError(f"policy {name!r} is already registered")
     entry = _POLICIES[name] = PolicyEntry(name, factory, description, bool(takes_argument), describe)
@@ -93,7 +95,7 @@ def parse_policy_spec(spec: str) -> tuple[str, str, str | None]:
         For an empty label, name or argument.
     """
     if not isinstance(spec, str):
-        raise TypeError(f"a policy spec must be a str, got {type(spec).__name__}")
+        raise ArgumentTypeError(f"a policy spec must be a str, got {type(spec).__name__}")
     label, eq, target = spec.partition("=")
     if not eq:
         label, target = spec, spec
@@ -115,8 +117,8 @@ def policy_entry(name: str) -> PolicyEntry:
                                  f"{', '.join(_POLICIES)}") from None
 
 
-def make_policy(spec: str, scenario, seed: int | None = 0) -> Policy:
-    """The policy a spec names, built for ``scenario``; its ``name`` is the spec's label.
+def check_policy_spec(spec: str) -> tuple[str, PolicyEntry, str | None]:
+    """``(label, entry, argument)`` of a spec that names a registered policy correctly.
 
     Raises
     ------
@@ -131,9 +133,25 @@ def make_policy(spec: str, scenario, seed: int | None = 0) -> Policy:
         raise InvalidArgumentError(f"policy {name!r} needs an argument: {name}:<argument>")
     if not entry.takes_argument and argument is not None:
         raise InvalidArgumentError(f"policy {name!r} takes no argument, got {spec!r}")
+    return label, entry, argument
+
+
+def make_policy(spec: str, scenario, seed: int | None = 0) -> Policy:
+    """The policy a spec names, built for ``scenario`` (a Scenario or a registered ID); its
+    ``name`` is the spec's label.
+
+    Raises
+    ------
+    UnknownPolicyError, InvalidArgumentError
+        As :func:`check_policy_spec`; and whatever the policy's constructor refuses.
+    """
+    label, entry, argument = check_policy_spec(spec)
+    name = entry.name
+    scenario = resolve_scenario(scenario)
+    seed = seed_value("seed", seed)
     policy = entry.factory(scenario, seed, argument) if entry.takes_argument else entry.factory(scenario, seed)
     if not isinstance(policy, Policy):
-        raise TypeError(f"the factory of policy {name!r} returned a {type(policy).__name__}, "
+        raise ArgumentTypeError(f"the factory of policy {name!r} returned a {type(policy).__name__}, "
                         "not a formation_env.Policy")
     policy.name = label
     return policy

@@ -23,7 +23,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.nash_nsb import PRESETS
-from ..errors import InvalidArgumentError
+from ..control.registry import check_policy_spec
+from ..errors import ArgumentTypeError, FormationEnvError, InvalidArgumentError
 from ..scenarios.registry import resolve_scenario
 from ..sim.core import BatchCore
 from ..sim.state import batch_mask
@@ -55,7 +56,12 @@ class Episodes:
         self.scenario = resolve_scenario(scenario)
         self.options = options = EnvOptions() if options is None else options
         if not isinstance(options, EnvOptions):
-            raise TypeError(f"options must be an EnvOptions, got {type(options).__name__}")
+            raise ArgumentTypeError(f"options must be an EnvOptions, got {type(options).__name__}")
+        try:  # a scenario naming a reference nobody registered is refused even when it does not run
+            check_policy_spec(self.scenario.reference_policy)
+        except FormationEnvError as exc:
+            raise InvalidArgumentError(f"scenario {self.scenario.id!r} has reference_policy "
+                                       f"{self.scenario.reference_policy!r}: {exc}") from None
         self.core = BatchCore(self.scenario, num_envs, max_episode_steps=options.max_episode_steps)
         self.obs_layout = ObservationLayout(self.scenario.formation, options.k_obstacles, options.sensing_range)
         self.with_reference = bool(options.reference_info or need_reference)

@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .._validate import seed_value
-from ..errors import InvalidArgumentError
+from ..errors import InvalidArgumentError, ShapeError
 from .episode import Episodes
 from .options import check_reset_options, make_options
 from .rendering import RENDER_MODES, LazyRenderer
@@ -63,22 +63,35 @@ class FormationEnv(gym.Env):
                  **options) -> None:
         self.residual = check_action_mode(action_mode)
         self.action_mode = action_mode
-        self.options = make_options(options)
+        self.options = make_options(options, also=("action_mode", "render_mode"))
         self._ep = Episodes(scenario, 1, self.options, need_reference=self.residual)
         sc = self.scenario = self._ep.scenario
         self.metadata = dict(self.metadata, render_fps=round(1.0 / sc.dt))
         self._renderer = LazyRenderer(self._ep, render_mode, self.metadata["render_fps"])  # checks the mode
         self.render_mode = render_mode
         self.action_space, self.observation_space = joint_spaces(self._ep)
+        self._ended = False  # the episode terminated or was truncated: only reset() may follow
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         check_reset_options(options)
         super().reset(seed=seed_value("seed", seed))
         self._ep.reset(rngs=[self.np_random])
+        self._ended = False
         return self._ep.state()[0], team_info(self._ep.infos, 0)
 
     def step(self, action):
+        if self._ended or not self._ep.started:
+            why = "the episode has ended (terminated or truncated)" if self._ended else "step() before reset()"
+            raise InvalidArgumentError(f"{why}: call reset() first")
+        try:
+            shape = np.shape(action)
+        except ValueError:  # ragged lists
+            raise ShapeError(f"action must have shape {self.action_space.shape}, got a ragged list") from None
+        if shape != self.action_space.shape:
+            raise ShapeError(f"action must have shape {self.action_space.shape} (vehicles, axes), got {shape}")
         rewards, terminated, truncated = self._ep.step(np.asarray(action)[None], residual=self.residual)
+        if terminated[0] or truncated[0]:
+            self._ended = True
         if self.render_mode == "human":
             self.render()
         info = team_info(self._ep.infos, 0)

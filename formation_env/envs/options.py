@@ -6,13 +6,11 @@ import dataclasses
 import warnings
 from dataclasses import dataclass
 
-import numpy as np
-
-from .._validate import positive
+from .._validate import flag, positive
 from ..control.nash_nsb import AVOID_MODES, NashNSBBCPolicy
 from ..control.policy import Policy
 from ..control.registry import make_policy
-from ..errors import InvalidArgumentError, reject_unknown
+from ..errors import ArgumentTypeError, InvalidArgumentError, reject_unknown
 
 
 @dataclass(frozen=True)
@@ -54,22 +52,25 @@ class EnvOptions:
 
     def __post_init__(self) -> None:
         for name in ("terminate_on_collision", "reference_info"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
+            flag(name, getattr(self, name))
         positive("collision_penalty", self.collision_penalty, allow_zero=True)
         if self.reference_avoid is not None and self.reference_avoid not in AVOID_MODES:
             raise InvalidArgumentError(f"reference_avoid must be one of {AVOID_MODES} or None, "
                                        f"got {self.reference_avoid!r}")
         if self.reference is not None and not isinstance(self.reference, (Policy, str)):
-            raise TypeError(f"reference must be a formation_env.Policy, a policy spec (str) or None, "
+            raise ArgumentTypeError(f"reference must be a formation_env.Policy, a policy spec (str) or None, "
                             f"got {type(self.reference).__name__}")
         if self.reference is not None and self.reference_avoid is not None:
             raise InvalidArgumentError("give reference or reference_avoid, not both")
 
 
-def make_options(options: dict) -> EnvOptions:
-    """:class:`EnvOptions` from keyword arguments; unknown ones are refused by name."""
-    reject_unknown("environment option", options, [f.name for f in dataclasses.fields(EnvOptions)])
+def make_options(options: dict, also: tuple[str, ...] = ()) -> EnvOptions:
+    """:class:`EnvOptions` from keyword arguments; unknown ones are refused by name.
+
+    ``also``: the front end's own keywords (``action_mode``, ``render_mode``), named in the
+    refusal among what is accepted.
+    """
+    reject_unknown("environment option", options, [f.name for f in dataclasses.fields(EnvOptions)] + list(also))
     return EnvOptions(**options)
 
 
@@ -95,7 +96,7 @@ def check_reset_options(options, *, warn: bool = False) -> None:
     if options is None:
         return
     if not isinstance(options, dict):
-        raise TypeError(f"reset options must be a dict or None, got {type(options).__name__}")
+        raise ArgumentTypeError(f"reset options must be a dict or None, got {type(options).__name__}")
     if options:
         msg = (f"reset() takes no options, got {sorted(options)}; set environment options when the "
                "environment is made (formation_env.EnvOptions)")

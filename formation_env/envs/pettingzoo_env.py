@@ -16,7 +16,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from ..errors import InvalidArgumentError, ShapeError
+from ..errors import ArgumentTypeError, InvalidArgumentError, ShapeError
 from .episode import INFO_KEYS, Episodes
 from .options import check_reset_options, make_options
 from .rendering import RENDER_MODES, LazyRenderer
@@ -29,7 +29,7 @@ class FormationParallelEnv(ParallelEnv):
                 "is_parallelizable": True}
 
     def __init__(self, scenario, *, render_mode: str | None = None, **options) -> None:
-        self.options = make_options(options)
+        self.options = make_options(options, also=("render_mode",))
         self._ep = Episodes(scenario, 1, self.options)
         sc = self.scenario = self._ep.scenario
         f = sc.formation
@@ -77,7 +77,7 @@ class FormationParallelEnv(ParallelEnv):
         if not self.agents:
             raise InvalidArgumentError("the episode is over (no live agents); call reset() first")
         if not isinstance(actions, dict):
-            raise TypeError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")
+            raise ArgumentTypeError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")
         if actions.keys() != self._agent_set:
             unknown = sorted(set(actions) - set(self.agents))
             missing = sorted(set(self.agents) - set(actions))
@@ -90,10 +90,13 @@ class FormationParallelEnv(ParallelEnv):
             u = None
         if u is None or u.shape != (len(self._by_index), m):
             for agent, act in actions.items():
-                shape = np.shape(act)
+                try:
+                    shape = np.shape(act)
+                except ValueError:  # ragged lists
+                    raise ShapeError(f"action of {agent} must have shape ({m},), got a ragged list") from None
                 if shape != (m,):
                     raise ShapeError(f"action of {agent} must have shape ({m},), got {shape}")
-            raise TypeError("actions must be arrays of real numbers")
+            raise ArgumentTypeError("actions must be arrays of real numbers")
         rewards, terminated, truncated = self._ep.step(u[None])
         obs, infos = self._observations(), self._infos()
         r = rewards[0].tolist()

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._validate import fits_in_memory, seed_value
 from ..control.policy import OldSignalNames, as_policy
 from ..scenarios.registry import resolve_scenario
 from ..sim.metrics import compute_metrics
@@ -81,8 +82,10 @@ def simulate(scenario, policy, seed: int | None = 0) -> SimulationResult:
         Seeds the episode's random parts (random obstacles, initial noise).
     """
     sc = resolve_scenario(scenario)
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
-        raise TypeError(f"seed must be an int or None, got {seed!r}")
+    seed = seed_value("seed", seed)
+    N, m, S, K = sc.formation.n_vehicles, sc.formation.dim, sc.n_steps, sc.n_obstacle_slots
+    fits_in_memory(f"simulate({sc.id!r}) over {S:,} steps", 8 * S * (8 * N * m + 3 * K * m + 3 * N + N * (N + K)),
+                   "shorten the scenario's duration, or step an environment instead (it keeps no history)")
     policy = as_policy(policy, sc, "simulate")
     ep = Episodes(sc, 1, EnvOptions(collision_penalty=0.0, reference_info=False))
     ep.reset(seeds=[seed])

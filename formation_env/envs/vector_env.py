@@ -43,7 +43,7 @@ class FormationVectorEnv(VectorEnv):
                  render_mode: str | None = None, **options) -> None:
         self.residual = check_action_mode(action_mode)
         self.action_mode = action_mode
-        self.options = make_options(options)
+        self.options = make_options(options, also=("action_mode", "render_mode"))
         self._ep = Episodes(scenario, num_envs, self.options, need_reference=self.residual)
         sc = self.scenario = self._ep.scenario
         self.num_envs = self._ep.core.B

@@ -16,7 +16,7 @@ import dataclasses
 import gymnasium as gym
 from gymnasium.envs.registration import parse_env_id
 
-from ..errors import InvalidArgumentError, UnknownScenarioError, did_you_mean, reject_unknown
+from ..errors import ArgumentTypeError, InvalidArgumentError, UnknownScenarioError, did_you_mean, reject_unknown
 from ..sim.scenario import Scenario
 
 _REGISTRY: dict[str, Scenario] = {}
@@ -34,7 +34,7 @@ def register(scenario: Scenario) -> Scenario:
         For an ID Gymnasium cannot parse, one without a version, or one already registered.
     """
     if not isinstance(scenario, Scenario):
-        raise TypeError(f"register() takes a Scenario, got {type(scenario).__name__}")
+        raise ArgumentTypeError(f"register() takes a Scenario, got {type(scenario).__name__}")
     sid = scenario.id
     try:
         _, _, version = parse_env_id(sid)
@@ -61,6 +61,10 @@ def list_scenarios() -> list[str]:
     return list(_REGISTRY)
 
 
+#: where the known IDs are; the CLI shows its own command instead
+LIST_HINT = "formation_env.list_scenarios()"
+
+
 def get_scenario(scenario_id: str, **overrides) -> Scenario:
     """The registered scenario ``scenario_id``, optionally with fields replaced.
 
@@ -72,13 +76,13 @@ def get_scenario(scenario_id: str, **overrides) -> Scenario:
         For an override that is not a field of :class:`Scenario`.
     """
     if not isinstance(scenario_id, str):
-        raise TypeError(f"scenario_id must be a str, got {type(scenario_id).__name__}")
+        raise ArgumentTypeError(f"scenario_id must be a str, got {type(scenario_id).__name__}")
     try:
         sc = _REGISTRY[scenario_id]
     except KeyError:
         raise UnknownScenarioError(
             f"no scenario {scenario_id!r} is registered.{did_you_mean(scenario_id, _REGISTRY)} "
-            f"Known IDs: formation_env.list_scenarios() (shell: formation-env list)"
+            f"Known IDs: {LIST_HINT}"
         ) from None
     if overrides:
         reject_unknown("scenario field", overrides, [f.name for f in dataclasses.fields(Scenario)
@@ -93,4 +97,4 @@ def resolve_scenario(scenario) -> Scenario:
         return scenario
     if isinstance(scenario, str):
         return get_scenario(scenario)
-    raise TypeError(f"scenario must be a registered ID or a Scenario, got {type(scenario).__name__}")
+    raise ArgumentTypeError(f"scenario must be a registered ID or a Scenario, got {type(scenario).__name__}")

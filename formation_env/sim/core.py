@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import seed_value
-from ..errors import InvalidArgumentError, ShapeError
+from .._validate import fits_in_memory, integer, seed_value
+from ..errors import ArgumentTypeError, InvalidArgumentError, ShapeError
 from . import obstacles as obstacle_arrays
 from .dynamics import step as zoh_step
 from .fastpaths import PAIRWISE_MAX_VEHICLES, EdgeRows, nearest_vehicle_distance
@@ -40,19 +40,24 @@ class BatchCore:
 
     def __init__(self, scenario: Scenario, num_envs: int = 1, *, max_episode_steps: int | None = None) -> None:
         if not isinstance(scenario, Scenario):
-            raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise InvalidArgumentError(f"num_envs must be an int >= 1, got {num_envs!r}")
+            raise ArgumentTypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+        num_envs = integer("num_envs", num_envs, low=1)
         if max_episode_steps is None:
             max_episode_steps = scenario.n_steps
-        if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
-                or max_episode_steps < 1:
-            raise InvalidArgumentError(f"max_episode_steps must be an int >= 1, got {max_episode_steps!r}")
+        max_episode_steps = integer("max_episode_steps", max_episode_steps, low=1)
+        f = scenario.formation
+        N, m, K = f.n_vehicles, f.dim, scenario.n_obstacle_slots
+        # per row: state, obstacles and the step's temporaries (pairwise distances the largest);
+        # per step: the tables of the reference and of one row's obstacles
+        per_row = 8 * (40 * N * m + 4 * N * N + 12 * N * K + 8 * K * m)
+        per_step = 8 * (3 * N * m + 3 * K * m)
+        fits_in_memory(f"{num_envs} rows of {scenario.id!r} ({max(scenario.n_steps, max_episode_steps):,} steps)",
+                       num_envs * per_row + (max(scenario.n_steps, max_episode_steps) + 1) * per_step,
+                       "use fewer rows (num_envs) or a shorter episode")
         self.scenario = scenario
         self.B = int(num_envs)
         self.max_episode_steps = int(max_episode_steps)
-        f = scenario.formation
-        self.N, self.m, self.K = f.n_vehicles, f.dim, scenario.n_obstacle_slots
+        self.N, self.m, self.K = N, m, K
         self.layout = StateLayout(self.N, self.m, self.K)
         B, N, m, K = self.B, self.N, self.m, self.K
         self.p = np.zeros((B, N, m))
@@ -173,10 +178,16 @@ class BatchCore:
 
     def check_action(self, u, name: str = "action") -> np.ndarray:
         """Validated accelerations (B, N, m) float64: right shape, finite, within ±u_max."""
-        try:
-            arr = np.asarray(u, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise TypeError(f"{name} must be an array of real numbers, got {type(u).__name__}") from None
+        if type(u) is not np.ndarray or u.dtype != np.float64:  # the fast path: float64 arrays
+            try:
+                raw = np.asarray(u)
+            except ValueError:
+                raise ShapeError(f"{name} must be a rectangular array, got a ragged {type(u).__name__}") from None
+            if raw.dtype.kind not in "iuf":  # complex, bool and str are not accelerations
+                what = {"b": "bool", "c": "complex", "U": "str"}.get(raw.dtype.kind, "non-numeric")
+                raise ArgumentTypeError(f"{name} must be an array of real numbers, got {what} entries")
+            u = raw.astype(np.float64)
+        arr = u
         want = (self.B, self.N, self.m)
         if arr.shape != want:
             raise ShapeError(f"{name} must have shape {want}, got {arr.shape}")

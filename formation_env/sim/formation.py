@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import finite_array, frozen, positive
-from ..errors import DisconnectedGraphError, InvalidArgumentError, ShapeError
+from .._validate import MAX_MAGNITUDE, finite_array, frozen, integer, positive, text
+from ..errors import ArgumentTypeError, DisconnectedGraphError, InvalidArgumentError, ShapeError
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,17 +49,14 @@ class Formation:
     _key: bytes = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        offsets = finite_array("offsets", self.offsets, ndim=2)
+        offsets = finite_array("offsets", self.offsets, ndim=2, max_abs=MAX_MAGNITUDE)
         n, m = offsets.shape
         if n < 1:
             raise ShapeError("offsets must have at least one row (one vehicle)")
         if m not in (1, 2, 3):
             raise ShapeError(f"offsets must have 1, 2 or 3 columns (m), got {m}")
-        leader = self.leader
-        if isinstance(leader, bool) or not isinstance(leader, (int, np.integer)):
-            raise TypeError(f"leader must be an int, got {leader!r}")
-        if not 0 <= leader < n:
-            raise InvalidArgumentError(f"leader must be in [0, {n - 1}], got {leader}")
+        leader = integer("leader", self.leader, low=0, high=n - 1)
+        text("name", self.name)
         if np.any(offsets[leader] != 0.0):
             raise InvalidArgumentError(
                 f"the leader's offset must be zero (offsets are relative to the leader), "
@@ -139,10 +136,15 @@ class Formation:
 
 
 def _check_edges(edges, n: int) -> tuple[tuple[int, int], ...]:
-    try:
-        out = tuple((int(a), int(b)) for a, b in edges)
-    except (TypeError, ValueError):
-        raise TypeError(f"edges must be a sequence of (tail, head) index pairs, got {edges!r}") from None
+    """Edges as int pairs; a float, str or bool index is refused, not truncated."""
+    if isinstance(edges, (str, bytes)) or not hasattr(edges, "__iter__"):
+        raise ArgumentTypeError(f"edges must be a sequence of (tail, head) index pairs, got {edges!r}")
+    out = []
+    for k, e in enumerate(edges):
+        if isinstance(e, (str, bytes)) or not hasattr(e, "__len__") or len(e) != 2:
+            raise ArgumentTypeError(f"edges[{k}] must be a (tail, head) pair of vehicle indices, got {e!r}")
+        out.append((integer(f"edges[{k}][0]", e[0]), integer(f"edges[{k}][1]", e[1])))
+    out = tuple(out)
     seen = set()
     for a, b in out:
         if not (0 <= a < n and 0 <= b < n):
@@ -159,6 +161,8 @@ def _check_edges(edges, n: int) -> tuple[tuple[int, int], ...]:
 def _check_weights(name: str, weights, q: int) -> tuple[float, ...]:
     if weights is None:
         return (1.0,) * q
+    if isinstance(weights, (str, bytes)) or not hasattr(weights, "__len__"):
+        raise ArgumentTypeError(f"{name} must be a sequence of one number per edge, got {weights!r}")
     vals = tuple(weights)
     if len(vals) != q:
         raise ShapeError(f"{name} must have one entry per edge ({q}), got {len(vals)}")

@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import finite_array, frozen, positive
+from .._validate import MAX_MAGNITUDE, at_most, finite_array, frozen, positive
+from ..errors import ShapeError
 
 
 @dataclass(frozen=True, eq=False)
@@ -36,12 +37,15 @@ class Obstacle:
     appear_time: float = 0.0
 
     def __post_init__(self) -> None:
-        c = finite_array("center", self.center, ndim=1)
+        c = finite_array("center", self.center, ndim=1, max_abs=MAX_MAGNITUDE)
+        if not 1 <= c.shape[0] <= 3:
+            raise ShapeError(f"center must have 1, 2 or 3 coordinates (m), got {c.shape[0]}")
         v = np.zeros_like(c) if self.velocity is None else finite_array(
-            "velocity", self.velocity, shape=c.shape)
+            "velocity", self.velocity, shape=c.shape, max_abs=MAX_MAGNITUDE)
         object.__setattr__(self, "center", frozen(c))
         object.__setattr__(self, "velocity", frozen(v))
-        object.__setattr__(self, "radius", positive("radius", self.radius))
+        object.__setattr__(self, "radius", at_most("radius", positive("radius", self.radius), MAX_MAGNITUDE,
+                                                   "the package's scale is metres"))
         object.__setattr__(self, "appear_time", positive("appear_time", self.appear_time,
                                                          allow_zero=True))
 

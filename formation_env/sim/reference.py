@@ -7,13 +7,12 @@ time-invariant for curved references too.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.interpolate
 
-from .._validate import finite_array, frozen, positive
+from .._validate import MAX_MAGNITUDE, at_most, finite_array, frozen, positive, real
 from ..errors import InvalidArgumentError
 
 
@@ -25,8 +24,8 @@ class StraightLine:
     velocity: np.ndarray
 
     def __post_init__(self) -> None:
-        s = finite_array("start", self.start, ndim=1)
-        v = finite_array("velocity", self.velocity, shape=(s.shape[0],))
+        s = finite_array("start", self.start, ndim=1, max_abs=MAX_MAGNITUDE)
+        v = finite_array("velocity", self.velocity, shape=(s.shape[0],), max_abs=MAX_MAGNITUDE)
         object.__setattr__(self, "start", frozen(s))
         object.__setattr__(self, "velocity", frozen(v))
 
@@ -53,15 +52,18 @@ class Circle:
     phase: float = 0.0
 
     def __post_init__(self) -> None:
-        c = finite_array("center", self.center, ndim=1)
+        c = finite_array("center", self.center, ndim=1, max_abs=MAX_MAGNITUDE)
         if c.shape[0] not in (2, 3):
             raise InvalidArgumentError(f"a circle needs m = 2 or 3, got center of length {c.shape[0]}")
         object.__setattr__(self, "center", frozen(c))
-        object.__setattr__(self, "radius", positive("radius", self.radius))
-        sp = float(self.speed)
-        if not math.isfinite(sp) or sp == 0:
-            raise InvalidArgumentError(f"speed must be finite and non-zero, got {self.speed!r}")
+        scale = "the package's scale is metres and seconds"
+        object.__setattr__(self, "radius", at_most("radius", positive("radius", self.radius), MAX_MAGNITUDE, scale))
+        sp = real("speed", self.speed)
+        if sp == 0 or abs(sp) > MAX_MAGNITUDE:
+            raise InvalidArgumentError(f"speed must be non-zero and at most {MAX_MAGNITUDE:g} in magnitude "
+                                       f"(counter-clockwise if > 0), got {self.speed!r}")
         object.__setattr__(self, "speed", sp)
+        object.__setattr__(self, "phase", real("phase", self.phase))
 
     @property
     def dim(self) -> int:
@@ -95,14 +97,14 @@ class Waypoints:
     speed: float
 
     def __post_init__(self) -> None:
-        pts = finite_array("points", self.points, ndim=2)
+        pts = finite_array("points", self.points, ndim=2, max_abs=MAX_MAGNITUDE)
         if pts.shape[0] < 2:
             raise InvalidArgumentError(f"points needs at least 2 waypoints, got {pts.shape[0]}")
         legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         if np.any(legs <= 0):
             raise InvalidArgumentError("consecutive waypoints must differ")
         object.__setattr__(self, "points", frozen(pts))
-        sp = positive("speed", self.speed)
+        sp = at_most("speed", positive("speed", self.speed), MAX_MAGNITUDE, "the package's scale is metres and seconds")
         object.__setattr__(self, "speed", sp)
         knots = np.concatenate([[0.0], np.cumsum(legs) / sp])
         v0 = (pts[1] - pts[0]) / legs[0] * sp

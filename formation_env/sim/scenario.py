@@ -14,14 +14,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import positive
-from ..errors import InvalidArgumentError
+from .._validate import MAX_MAGNITUDE, at_most, integer, positive, real_range, text
+from ..errors import ArgumentTypeError, InvalidArgumentError
 from .formation import Formation
 from .obstacles import Obstacle
 from .reference import Circle, StraightLine, Waypoints
 
-#: least surface-to-surface gap [m] between two vehicles at the start of an episode
+#: least surface-to-surface gap [m] between two vehicles, or a vehicle and an obstacle, at the
+#: start of an episode
 INITIAL_GAP = 0.1
+#: most candidate obstacles one RandomObstacles draw tries
+MAX_DRAWS = 20_000
+#: most steps of an episode (duration / dt)
+MAX_STEPS = 10**9
+#: most obstacles a RandomObstacles draws (each is a slot of every state vector)
+MAX_RANDOM_OBSTACLES = 256
 
 @dataclass(frozen=True)
 class RandomObstacles:
@@ -33,7 +40,8 @@ class RandomObstacles:
     direction (placed so they reach that centre when the leader's reference passes it),
     appearing ones showing up when the leader's reference is ``appear_ahead`` [m] before them.
     Obstacles keep surfaces at least ``gap`` [m] apart at every moment of the episode, so
-    there is always a way between them (a draw that violates it is drawn again).
+    there is always a way between them (a draw that violates it is drawn again), and none
+    present at t = 0 is drawn over the team's start (see :meth:`Scenario.realize`).
     """
 
     count: int = 4
@@ -45,34 +53,45 @@ class RandomObstacles:
     gap: float = 1.5
 
     def __post_init__(self) -> None:
-        if isinstance(self.count, bool) or not isinstance(self.count, int) or self.count < 1:
-            raise InvalidArgumentError(f"count must be an int >= 1, got {self.count!r}")
+        integer("count", self.count, low=1, high=MAX_RANDOM_OBSTACLES)
         for name in ("radius", "x", "y", "speed", "appear_ahead"):
-            lo, hi = getattr(self, name)
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
-                raise InvalidArgumentError(f"{name} must be a finite (low, high) range, got {(lo, hi)}")
+            # speeds are magnitudes (the direction is drawn), appear_ahead a distance ahead
+            low = 0.0 if name in ("speed", "appear_ahead") else None
+            object.__setattr__(self, name, real_range(name, getattr(self, name), low=low))
         if self.radius[0] <= 0:
             raise InvalidArgumentError(f"radius range must be > 0, got {self.radius}")
-        positive("gap", self.gap, allow_zero=True)
+        object.__setattr__(self, "gap", positive("gap", self.gap, allow_zero=True))
 
-    def draw(self, rng: np.random.Generator, ref_speed: float, duration: float) -> tuple[Obstacle, ...]:
-        """Draw the obstacles for one episode of ``duration`` [s] from ``rng``."""
+    def draw(self, rng: np.random.Generator, ref_speed: float, duration: float, *,
+             clear_of: tuple[np.ndarray, float] | None = None) -> tuple[Obstacle, ...]:
+        """Draw the obstacles for one episode of ``duration`` [s] from ``rng``.
+
+        ``clear_of = (points (N, m), distance)``: an obstacle present at t = 0 whose surface
+        comes within ``distance`` of a point is drawn again (the team's start).
+        """
         times = np.linspace(0.0, duration, int(duration / 0.25) + 1)
         out: list[Obstacle] = []
+        paths = np.zeros((0, len(times), 2))  # the placed obstacles' centres at every time
+        radii = np.zeros(0)
         misses = 0
-        for _ in range(1000 * self.count):
+        for _ in range(min(1000 * self.count, MAX_DRAWS)):  # bounded: an impossible count fails in ~1 s
             if len(out) == self.count:
                 return tuple(out)
             cand = self._one(rng, ref_speed)
+            if clear_of is not None and cand.appear_time == 0 and np.min(np.linalg.norm(
+                    clear_of[0] - cand.center, axis=1)) < cand.radius + clear_of[1]:
+                misses += 1
+                continue
             path = cand.center + np.outer(times, cand.velocity)
-            if all(np.min(np.linalg.norm(path - (o.center + np.outer(times, o.velocity)), axis=1))
-                   >= cand.radius + o.radius + self.gap for o in out):
+            if np.all(np.linalg.norm(path - paths, axis=2).min(axis=1) >= cand.radius + radii + self.gap):
                 out.append(cand)
+                paths, radii = np.concatenate([paths, path[None]]), np.append(radii, cand.radius)
                 misses = 0
             else:
                 misses += 1
                 if misses == 200:  # the ones placed leave no room: start the set again
                     out, misses = [], 0
+                    paths, radii = paths[:0], radii[:0]
         raise InvalidArgumentError(f"could not place {self.count} obstacles {self.gap} m apart in the "
                                    f"given ranges; widen x or y, or lower count or gap")
 
@@ -145,9 +164,16 @@ class Scenario:
 
     def __post_init__(self) -> None:
         if not isinstance(self.formation, Formation):
-            raise TypeError(f"formation must be a Formation, got {type(self.formation).__name__}")
+            raise ArgumentTypeError(f"formation must be a Formation, got {type(self.formation).__name__}")
+        if isinstance(self.obstacles, Obstacle):
+            raise ArgumentTypeError("obstacles must be a tuple of Obstacle; wrap a single one: obstacles=(ob,)")
+        if isinstance(self.obstacles, (str, bytes)) or not hasattr(self.obstacles, "__iter__"):
+            raise ArgumentTypeError(f"obstacles must be a tuple of Obstacle, got {type(self.obstacles).__name__}")
+        if self.random_obstacles is not None and not isinstance(self.random_obstacles, RandomObstacles):
+            raise ArgumentTypeError(f"random_obstacles must be a RandomObstacles or None, got "
+                                    f"{type(self.random_obstacles).__name__}")
         if not isinstance(self.reference, (StraightLine, Circle, Waypoints)):
-            raise TypeError(f"reference must be a StraightLine, Circle or Waypoints, got "
+            raise ArgumentTypeError(f"reference must be a StraightLine, Circle or Waypoints, got "
                             f"{type(self.reference).__name__}")
         if self.reference.dim != self.formation.dim:
             raise InvalidArgumentError(f"reference has dimension {self.reference.dim} but the "
@@ -155,26 +181,63 @@ class Scenario:
         obs = tuple(self.obstacles)
         for k, ob in enumerate(obs):
             if not isinstance(ob, Obstacle):
-                raise TypeError(f"obstacles[{k}] must be an Obstacle, got {type(ob).__name__}")
+                raise ArgumentTypeError(f"obstacles[{k}] must be an Obstacle, got {type(ob).__name__}")
             if ob.center.shape[0] != self.formation.dim:
                 raise InvalidArgumentError(f"obstacles[{k}] has dimension {ob.center.shape[0]}, "
                                            f"expected m = {self.formation.dim}")
         object.__setattr__(self, "obstacles", obs)
+        scale = "the package's scale is metres and seconds"
         for name in ("duration", "dt", "vehicle_radius", "u_max", "control_weight"):
-            object.__setattr__(self, name, positive(name, getattr(self, name)))
+            object.__setattr__(self, name, at_most(name, positive(name, getattr(self, name)), MAX_MAGNITUDE, scale))
         for name in ("leader_weight", "leader_terminal_weight", "init_noise"):
-            object.__setattr__(self, name, positive(name, getattr(self, name), allow_zero=True))
+            object.__setattr__(self, name, at_most(name, positive(name, getattr(self, name), allow_zero=True),
+                                                   MAX_MAGNITUDE, scale))
         for name in ("id", "reference_policy", "description", "thesis_figures"):
-            if not isinstance(getattr(self, name), str):
-                raise TypeError(f"{name} must be a str, got {type(getattr(self, name)).__name__}")
+            text(name, getattr(self, name))
         if self.dt > self.duration:
             raise InvalidArgumentError(f"dt ({self.dt}) must not exceed duration ({self.duration})")
         steps = self.duration / self.dt
+        if steps > MAX_STEPS:
+            raise InvalidArgumentError(f"duration / dt = {steps:.3g} steps; at most {MAX_STEPS:.0e} are allowed "
+                                       f"(a larger dt or a shorter duration)")
         if abs(steps - round(steps)) > 1e-9 * steps:
             raise InvalidArgumentError(f"duration ({self.duration}) must be a whole number of "
                                        f"steps dt ({self.dt})")
         if self.random_obstacles is not None and obs:
             raise InvalidArgumentError("give either obstacles or random_obstacles, not both")
+        self._check_reference_scale()
+        self._check_start()
+
+    def _check_reference_scale(self) -> None:
+        """The slots stay within the package's scale over the episode (else costs overflow)."""
+        t = np.linspace(0.0, self.duration, 1001)  # lines are linear, circles and splines smooth
+        for what, x in zip(("position", "velocity", "acceleration"), self.desired(t), strict=True):
+            big = np.abs(x).max()
+            if not big <= MAX_MAGNITUDE:  # NaN fails too
+                raise InvalidArgumentError(f"the reference's {what} reaches {big:g} within the episode; the "
+                                           f"package's scale is metres and seconds (at most {MAX_MAGNITUDE:g})")
+
+    def _check_start(self) -> None:
+        """Refuse a task whose slots touch, or whose start is in contact, as no draw can mend it."""
+        p0 = self.desired(0.0)[0]
+        n, r = p0.shape[0], self.vehicle_radius
+        if n > 1:
+            d = np.linalg.norm(p0[:, None] - p0[None], axis=-1) + np.diag(np.full(n, np.inf))
+            i, j = np.unravel_index(np.argmin(d), d.shape)
+            least = 2 * r + (INITIAL_GAP if self.init_noise == 0 else 0.0)
+            if d[i, j] < least:
+                raise InvalidArgumentError(
+                    f"the slots of vehicles {min(i, j)} and {max(i, j)} are {d[i, j]:.3g} m apart (centres); "
+                    f"vehicles of radius {r:g} m need {least:.3g} m there to start "
+                    f"{'out of contact' if self.init_noise else f'{INITIAL_GAP} m apart with init_noise = 0'}")
+        if self.init_noise == 0:
+            for k, ob in enumerate(self.obstacles):
+                gap = np.linalg.norm(p0 - ob.center, axis=1) - ob.radius - r
+                if ob.appear_time == 0 and gap.min() < INITIAL_GAP:
+                    raise InvalidArgumentError(
+                        f"obstacles[{k}] is {gap.min():.3g} m from vehicle {int(np.argmin(gap))} at t = 0 "
+                        f"(surfaces); an episode must start at least {INITIAL_GAP} m clear: move it or "
+                        f"let it appear later")
 
     # ------------------------------------------------------------- derived quantities
     @property
@@ -198,24 +261,35 @@ class Scenario:
         if self.random_obstacles is None:
             return self
         speed = float(np.linalg.norm(self.reference(0.0)[1]))
-        drawn = self.random_obstacles.draw(rng, max(speed, 1e-3), self.duration)
+        # room for the vehicle, the start gap and the largest initial noise (a diagonal)
+        room = self.vehicle_radius + INITIAL_GAP + self.init_noise * math.sqrt(self.formation.dim)
+        drawn = self.random_obstacles.draw(rng, max(speed, 1e-3), self.duration,
+                                           clear_of=(self.desired(0.0)[0], room))
         return dataclasses.replace(self, obstacles=drawn, random_obstacles=None)
 
     def initial_state(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Initial positions and velocities (N, m): slots at t = 0 plus ``init_noise``.
 
-        The noise is drawn again (up to 1000 times) until no two vehicles start closer than
-        ``INITIAL_GAP`` (surface to surface): an episode never starts in a collision.
+        The noise is drawn again (up to 1000 times) until no two vehicles, and no vehicle and
+        obstacle present at t = 0, start closer than ``INITIAL_GAP`` (surface to surface): an
+        episode never starts in a collision (without noise, construction refuses such a start).
         """
         p0, v, _ = self.desired(0.0)
         if self.init_noise <= 0:
             return p0, v
-        n = p0.shape[0]
+        n, r = p0.shape[0], self.vehicle_radius
         off_diag = ~np.eye(n, dtype=bool)
+        present = [ob for ob in self.obstacles if ob.appear_time == 0]
+        centres = np.array([ob.center for ob in present]).reshape(len(present), p0.shape[1])
+        radii = np.array([ob.radius for ob in present])
         for _ in range(1000):
             p = p0 + rng.uniform(-self.init_noise, self.init_noise, size=p0.shape)
             d = np.linalg.norm(p[:, None] - p[None], axis=-1)[off_diag]
-            if n < 2 or d.min() >= 2 * self.vehicle_radius + INITIAL_GAP:
-                return p, v
-        raise InvalidArgumentError(f"init_noise = {self.init_noise} m puts two vehicles within {INITIAL_GAP} m "
-                                   "of each other in 1000 draws; lower it or space the formation wider")
+            if n > 1 and d.min() < 2 * r + INITIAL_GAP:
+                continue
+            if present and (np.linalg.norm(p[:, None] - centres[None], axis=-1) - radii - r).min() < INITIAL_GAP:
+                continue
+            return p, v
+        raise InvalidArgumentError(f"init_noise = {self.init_noise} m puts a vehicle within {INITIAL_GAP} m of "
+                                   "another vehicle or an obstacle in 1000 draws; lower it, space the formation "
+                                   "wider or move the obstacle")

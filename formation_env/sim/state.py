@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InvalidArgumentError, ShapeError
+from ..errors import ArgumentTypeError, InvalidArgumentError, ShapeError
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,7 @@ class StateLayout:
         try:
             arr = np.asarray(state, dtype=float)
         except (TypeError, ValueError):
-            raise TypeError(f"state must be an array of real numbers, got {type(state).__name__}") from None
+            raise ArgumentTypeError(f"state must be an array of real numbers, got {type(state).__name__}") from None
         batched = arr.ndim == 2
         if arr.ndim not in (1, 2) or arr.shape[-1] != self.dim:
             raise ShapeError(

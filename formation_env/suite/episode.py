@@ -17,16 +17,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import positive
+from .._validate import at_most, positive
 from ..control.registry import make_policy, parse_policy_spec
 from ..envs.simulate import SimulationResult, simulate
-from ..errors import InvalidArgumentError
+from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..scenarios import get_scenario
 from ..sim.obstacles import Obstacle
-from ..sim.scenario import Scenario
+from ..sim.scenario import INITIAL_GAP, Scenario
 
 #: the key of a row's timing fields (``policy_ms_per_step``, ``episode_seconds``)
 TIMING = "timing"
+#: largest ranges of a Perturbation [m, m, s]: beyond them it makes another task
+PERTURBATION_BOUNDS = {"position": 1.0, "obstacle_shift": 5.0, "appear_shift": 10.0}
 
 
 @dataclass(frozen=True)
@@ -56,27 +58,37 @@ class Perturbation:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            positive(f.name, getattr(self, f.name), allow_zero=True)
+            object.__setattr__(self, f.name, positive(f.name, getattr(self, f.name), allow_zero=True))
         for name in ("radius_scale", "speed_scale"):
             if getattr(self, name) >= 1:
                 raise InvalidArgumentError(f"{name} must be < 1 (a factor 1 ± it), got {getattr(self, name)!r}")
+        # a perturbation varies a task; beyond these it is another task (and may start in contact)
+        for name, bound in PERTURBATION_BOUNDS.items():
+            at_most(name, getattr(self, name), bound, "a perturbation, not another task; change the scenario instead")
 
     def apply(self, scenario: Scenario, seed: int) -> Scenario:
         """``scenario`` perturbed for ``seed`` (its own random parts stay for the episode's seed)."""
         rng = np.random.default_rng([int(seed), 0x5EED])  # a stream apart from the episode's own
+        noise = max(scenario.init_noise, self.position)
+        start = scenario.desired(0.0)[0]
+        room = scenario.vehicle_radius + INITIAL_GAP + noise * np.sqrt(start.shape[1])
         obstacles = []
         for ob in scenario.obstacles:
             m = ob.center.shape[0]
-            appear = ob.appear_time
-            if appear > 0:
-                appear = max(0.1, appear + rng.uniform(-self.appear_shift, self.appear_shift))
-            obstacles.append(Obstacle(
-                ob.center + rng.uniform(-self.obstacle_shift, self.obstacle_shift, m),
-                ob.radius * rng.uniform(1 - self.radius_scale, 1 + self.radius_scale),
-                ob.velocity * rng.uniform(1 - self.speed_scale, 1 + self.speed_scale),
-                appear))
-        return dataclasses.replace(scenario, obstacles=tuple(obstacles),
-                                   init_noise=max(scenario.init_noise, self.position))
+            for _ in range(100):  # one present at the start is drawn again until it clears the team
+                appear = ob.appear_time
+                if appear > 0:
+                    appear = max(0.1, appear + rng.uniform(-self.appear_shift, self.appear_shift))
+                moved = Obstacle(ob.center + rng.uniform(-self.obstacle_shift, self.obstacle_shift, m),
+                                 ob.radius * rng.uniform(1 - self.radius_scale, 1 + self.radius_scale),
+                                 ob.velocity * rng.uniform(1 - self.speed_scale, 1 + self.speed_scale), appear)
+                if appear > 0 or np.linalg.norm(start - moved.center, axis=1).min() >= moved.radius + room:
+                    break
+            else:
+                raise InvalidArgumentError(f"the perturbation keeps moving {scenario.id!r}'s obstacle at "
+                                           f"{ob.center.tolist()} over the team's start; lower obstacle_shift")
+            obstacles.append(moved)
+        return dataclasses.replace(scenario, obstacles=tuple(obstacles), init_noise=noise)
 
 
 def policy_settings(policy) -> str:
@@ -156,6 +168,8 @@ def episode(policy: str, scenario_id: str, seed: int, perturbation: Perturbation
         raise InvalidArgumentError(f"seed must be an int >= 0, got {seed!r}")
     label, _, _ = parse_policy_spec(policy)
     perturbation = Perturbation() if perturbation is None else perturbation
+    if not isinstance(perturbation, Perturbation):
+        raise ArgumentTypeError(f"perturbation must be a Perturbation or None, got {type(perturbation).__name__}")
 
     def factory(sc, s):
         return make_policy(policy, sc, s)
