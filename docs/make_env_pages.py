@@ -1,7 +1,11 @@
 """Write one Markdown page per registered environment into docs/envs/ (Gymnasium's env-page style).
 
-    python docs/make_env_pages.py          # rewrite the pages
-    python docs/make_env_pages.py --check  # fail if a page is out of date (the tests run this)
+    python docs/make_env_pages.py            # rewrite the pages
+    python docs/make_env_pages.py --figures  # and draw each page's picture (docs/envs/img/<ID>.png)
+    python docs/make_env_pages.py --check    # fail if a page is out of date or its picture missing (the tests)
+
+A page's picture is the phase plane of the scenario's reference controller over seed 0, at the
+key moments of the run (first activation, closest approach, release, recovered).
 """
 
 from __future__ import annotations
@@ -14,6 +18,18 @@ import formation_env as fe
 from formation_env.envs.observations import ObservationLayout
 
 HERE = Path(__file__).parent / "envs"
+IMG = HERE / "img"
+
+
+def picture(sid: str) -> Path:
+    """Draw the page's picture: the reference controller's run of seed 0."""
+    from formation_env.suite import figures
+
+    sc = fe.get_scenario(sid)
+    res = fe.simulate(sc, fe.make_policy(sc.reference_policy, sc), seed=0)
+    path = IMG / f"{sid}.png"
+    figures.phase_plane(res, path)
+    return path
 
 
 def _obstacles(sc) -> str:
@@ -50,6 +66,10 @@ def page(sid: str) -> str:
 
 {sc.description} ({figs}.) Reference controller: `{sc.reference_policy}` (the scenario's
 `reference_policy`, a name of the policy registry).
+
+![{sid}: the reference controller over seed 0](img/{sid}.png)
+
+*The reference controller over seed 0 (`python docs/make_env_pages.py --figures`).*
 
 | | |
 |---|---|
@@ -140,7 +160,7 @@ plain Python values (floats, bools, lists for vectors); the Gymnasium and vector
 | `reference_avoid` | `None` | shorthand for `reference=NashNSBBCPolicy(scenario, avoid=...)` (`"all"`, `"leader"`, `"none"`) |
 | `max_episode_steps` | `{sc.n_steps}` | truncation length |
 
-Unknown arguments raise `TypeError`; `reset(options=...)` takes no options (the Gymnasium and
+Unknown arguments raise `formation_env.ArgumentTypeError` (a `TypeError`) naming the accepted ones; `reset(options=...)` takes no options (the Gymnasium and
 vector envs refuse any, the PettingZoo env warns). To change the scenario itself, pass a Scenario:
 `formation_env.parallel_env(formation_env.get_scenario("{sid}", u_max=5.0))`.
 
@@ -154,6 +174,7 @@ vector envs refuse any, the PettingZoo env warns). To change the scenario itself
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true")
+    ap.add_argument("--figures", action="store_true", help="draw the pictures too (a run per scenario)")
     args = ap.parse_args()
     HERE.mkdir(exist_ok=True)
     stale = []
@@ -162,8 +183,12 @@ def main() -> int:
         if args.check:
             if not path.exists() or path.read_text() != text:
                 stale.append(path.name)
+            if not (IMG / f"{sid}.png").exists():
+                stale.append(f"img/{sid}.png")
         else:
             path.write_text(text)
+            if args.figures:
+                print("drew", picture(sid))
     index = "# Environments\n\n" + "\n".join(f"* [{sid}]({sid}.md): {fe.get_scenario(sid).description}"
                                               for sid in fe.scenarios.BUILTIN_SCENARIOS) + "\n"
     if args.check:

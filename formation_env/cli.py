@@ -16,11 +16,14 @@ import math
 import sys
 from pathlib import Path
 
+from ._validate import seed_value
 from .control.nash_nsb import AVOID_MODES, NashNSBBCPolicy
 from .control.registry import default_policies, list_policies, policy_entry
 from .envs.simulate import simulate
-from .errors import FormationEnvError, InvalidArgumentError
+from .errors import FormationEnvError, InvalidArgumentError, UnknownScenarioError
+from .progress import Progress
 from .scenarios import get_scenario, list_scenarios
+from .scenarios.registry import LIST_HINT
 from .sim.metrics import METRIC_UNITS
 
 
@@ -71,14 +74,17 @@ def _cmd_run(args) -> int:
     from .suite import figures as plotting  # lazy: matplotlib only when figures are drawn
 
     scenarios = [get_scenario(i) for i in args.ids]  # fail on a bad ID before running any
+    seed = seed_value("--seed", args.seed)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     table, written = {}, []
-    for sc in scenarios:
-        policy = NashNSBBCPolicy(sc, avoid=args.avoid)
-        res = simulate(sc, policy, seed=args.seed)
-        table[f"{sc.id} (avoid={policy.avoid}, seed={args.seed})"] = res.metrics
-        written += _write_outputs(plotting, res, sc.id, policy.avoid, args, out)
+    with Progress(len(scenarios), "runs", enabled=True if args.progress else None) as bar:
+        for sc in scenarios:
+            policy = NashNSBBCPolicy(sc, avoid=args.avoid)
+            res = simulate(sc, policy, seed=seed)
+            table[f"{sc.id} (avoid={policy.avoid}, seed={seed})"] = res.metrics
+            written += _write_outputs(plotting, res, sc.id, policy.avoid, args, out)
+            bar.update()
     print(metrics_table(table))
     print("\nwrote:\n" + "\n".join(f"  {p}" for p in written))
     return 0
@@ -87,9 +93,13 @@ def _cmd_run(args) -> int:
 def _write_outputs(plotting, res, sid, avoid, args, out: Path) -> list[Path]:
     stem = f"{sid}_{avoid}"
     written = []
+    # in leader mode NSB shapes the leader's reference and the Nash law tracks it
+    applied = "applied (Nash on the NSB-shaped reference)" if avoid == "leader" else "applied (Nash + NSB)"
     for name, draw in (("phase_plane", plotting.phase_plane),
                        ("position_errors", plotting.position_errors),
-                       ("leader_controls", plotting.leader_controls)):
+                       ("controls", lambda r, p: plotting.leader_controls(r, p, applied=applied)),
+                       ("clearances", plotting.clearances),
+                       ("formation_graph", lambda r, p: plotting.formation_graph(r.scenario.formation, p))):
         path = out / f"{stem}_{name}.png"
         draw(res, path)
         written.append(path)
@@ -99,8 +109,7 @@ def _write_outputs(plotting, res, sid, avoid, args, out: Path) -> list[Path]:
         indent=2) + "\n")
     written.append(out / f"{stem}_metrics.json")
     if args.gif:
-        written.append(plotting.animate(res, out / f"{stem}.gif", progress=sys.stderr.isatty()
-                                        or args.progress))
+        written.append(plotting.animate(res, out / f"{stem}.gif", progress=True if args.progress else None))
     return written
 
 
@@ -121,7 +130,7 @@ def _cmd_evaluate(args) -> int:
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     engine = make_engine(args.engine, args.workers, args.address)
     evaluate(factories, scenarios, seeds, args.out, perturbation=Perturbation(), figures=not args.no_figures,
-             progress=sys.stderr.isatty() or args.progress, descriptions=descriptions, engine=engine)
+             progress=True if args.progress else None, descriptions=descriptions, engine=engine)
     print((Path(args.out) / "summary.md").read_text())
     print(f"wrote {Path(args.out) / 'episodes.jsonl'}, summary.md" + ("" if args.no_figures else ", figures/"))
     return 0
@@ -133,8 +142,25 @@ def _version() -> str:
     return version("formation_env")
 
 
+DESCRIPTION = "Formation control among obstacles: list the scenarios, run them with the reference controller, " \
+              "evaluate policies on them."
+EXAMPLES = """examples:
+  formation-env list --thesis
+  formation-env run Formation-MovingObstacle-v0 --gif
+  formation-env evaluate --policies nash-nsb-all zero --seeds 5 --out eval/"""
+
+
+def _policy_epilog() -> str:
+    lines = []
+    for name in list_policies():
+        entry = policy_entry(name)
+        lines.append(f"  {name + (':<argument>' if entry.takes_argument else ''):<24}{entry.description}")
+    return "policies (name[:argument], optionally label=name):\n" + "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="formation-env", description=__doc__.splitlines()[0])
+    raw = argparse.RawDescriptionHelpFormatter
+    ap = argparse.ArgumentParser(prog="formation-env", description=DESCRIPTION, epilog=EXAMPLES, formatter_class=raw)
     ap.add_argument("--version", action="version", version=f"formation-env {_version()}")
     sub = ap.add_subparsers(dest="command", required=True)
     lst = sub.add_parser("list", help="list the registered scenarios")
@@ -143,7 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
     lst.set_defaults(func=_cmd_list)
     pol = sub.add_parser("policies", help="list the registered policies")
     pol.set_defaults(func=_cmd_policies)
-    run = sub.add_parser("run", help="run scenarios with the reference controller")
+    run = sub.add_parser("run", help="run scenarios with the reference controller",
+                         description="Run scenarios with the reference controller (Nash + NSB); print the "
+                         "metrics and write the figures of each run.")
     run.add_argument("ids", nargs="+", metavar="ID", help="scenario ID(s), e.g. Formation-MovingObstacle-v0")
     run.add_argument("--avoid", choices=AVOID_MODES, default=None,
                      help="who avoids obstacles (default: the scenario's)")
@@ -152,7 +180,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--gif", action="store_true", help="also write an animation of the run")
     run.add_argument("--progress", action="store_true", help="show a progress bar even off a terminal")
     run.set_defaults(func=_cmd_run)
-    ev = sub.add_parser("evaluate", help="evaluate policies on scenarios over seeds (resumable)")
+    ev = sub.add_parser("evaluate", help="evaluate policies on scenarios over seeds (resumable)",
+                        description="Run every policy on every scenario over K seeds; write episodes.jsonl, "
+                        "summary.md and figures. An existing --out is resumed.",
+                        epilog=_policy_epilog(), formatter_class=raw)
     ev.add_argument("--policies", nargs="+", metavar="P",
                     help="policy specs [label=]name[:argument] (default: every policy that takes no "
                     "argument; see `formation-env policies`), e.g. zero or mine=sb3:<model.zip>")
@@ -178,6 +209,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except FormationEnvError as exc:
+        if isinstance(exc, UnknownScenarioError):  # a shell user lists them with a command, not Python
+            exc = UnknownScenarioError(str(exc).replace(LIST_HINT, "`formation-env list`"))
         print(f"formation-env: error: {exc}", file=sys.stderr)
         return 2
 

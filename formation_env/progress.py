@@ -1,44 +1,52 @@
-"""A dependency-free progress bar for long work (written to stderr)."""
+"""The progress bar of long work (tqdm, on stderr): count, rate and an ETA.
+
+Drawn only on a terminal unless asked (``enabled=True``), so a redirected log gets no
+carriage-return line of many kilobytes; ``enabled=False`` never draws.
+"""
 
 from __future__ import annotations
 
 import sys
-import time
+
+from tqdm.auto import tqdm
 
 
 class Progress:
-    """``with Progress(total, "label") as bar: ... bar.update()``; silent if ``enabled`` is False."""
+    """``with Progress(total, "label") as bar: ... bar.update()``.
 
-    def __init__(self, total: int, label: str = "", *, enabled: bool = True, stream=None) -> None:
-        self.total, self.label, self.enabled = max(int(total), 1), label, enabled
-        self.stream = stream or sys.stderr
+    Parameters
+    ----------
+    total : int
+    label : str
+    enabled : bool or None
+        True: always draw; False: never; None (default): only when ``stream`` is a terminal.
+    stream : file, optional
+        Where to draw (stderr by default).
+    """
+
+    def __init__(self, total: int, label: str = "", *, enabled: bool | None = None, stream=None) -> None:
+        self.total, self.label = max(int(total), 1), label
+        stream = stream or sys.stderr
+        disable = (not _is_terminal(stream)) if enabled is None else not enabled
+        self._bar = tqdm(total=self.total, desc=label, file=stream, disable=disable, dynamic_ncols=True,
+                         mininterval=0.5, smoothing=0.05, leave=True)
+        self.enabled = not disable
         self.done = 0
-        self._t0 = time.perf_counter()
-        self._last = -1.0
 
     def __enter__(self) -> Progress:
-        self._draw(force=True)
         return self
 
     def update(self, n: int = 1) -> None:
-        self.done = min(self.done + n, self.total)
-        self._draw()
-
-    def _draw(self, force: bool = False) -> None:
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if not force and now - self._last < 0.1 and self.done < self.total:
-            return
-        self._last = now
-        frac = self.done / self.total
-        bar = "#" * int(30 * frac)
-        el = now - self._t0
-        self.stream.write(f"\r{self.label} [{bar:<30}] {self.done}/{self.total} {el:5.1f}s")
-        self.stream.flush()
+        n = min(n, self.total - self.done)
+        self.done += n
+        self._bar.update(n)
 
     def __exit__(self, *exc) -> None:
-        if self.enabled:
-            self._draw(force=True)
-            self.stream.write("\n")
-            self.stream.flush()
+        self._bar.close()
+
+
+def _is_terminal(stream) -> bool:
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):
+        return False

@@ -196,3 +196,13 @@ def test_one_evaluator_per_folder(tmp_path, capsys):
     (tmp_path / "a-file").write_text("")
     assert cli(["evaluate", "--policies", "zero", "--out", str(tmp_path / "a-file"), "--no-figures"]) == 2
     assert "is a file" in capsys.readouterr().err
+
+
+def test_the_in_process_engine_holds_torch_to_one_thread_and_restores_it():
+    torch = pytest.importorskip("torch")
+    from formation_env.suite.engines import single_threaded
+
+    torch.set_num_threads(2)
+    with single_threaded():
+        assert torch.get_num_threads() == 1
+    assert torch.get_num_threads() == 2

@@ -97,7 +97,7 @@ def test_cli_run_writes_figures_and_metrics(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "| min_obstacle_clearance [m] |" in out
     stem = "Formation-CrossingObstacle-v0_all"
-    for name in ("phase_plane", "position_errors", "leader_controls"):
+    for name in ("phase_plane", "position_errors", "controls", "clearances", "formation_graph"):
         data = (tmp_path / f"{stem}_{name}.png").read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
     assert (tmp_path / f"{stem}.gif").read_bytes()[:3] == b"GIF"

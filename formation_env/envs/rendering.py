@@ -7,6 +7,10 @@ has a ``render_mode``: nothing is drawn or allocated otherwise.
 
 from __future__ import annotations
 
+import os
+import sys
+import warnings
+
 import numpy as np
 
 from ..errors import InvalidArgumentError
@@ -31,7 +35,7 @@ class Renderer:
     def __init__(self, scenario, mode: str, fps: float, safety_radius=None,
                  size: tuple[int, int] = (640, 360)) -> None:
         if mode not in RENDER_MODES:
-            raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {mode!r}")
+            raise InvalidArgumentError(f"render_mode must be one of {RENDER_MODES} or None, got {mode!r}")
         try:
             import matplotlib
             from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -41,7 +45,14 @@ class Renderer:
         self.scenario, self.mode, self.fps, self.safety_radius = scenario, mode, fps, safety_radius
         self._cmap = matplotlib.colormaps["tab10"]
         dpi = 80
-        if mode == "human":
+        #: "human" mode without a screen: nothing is drawn (a warning said so once)
+        self.headless = mode == "human" and not has_display()
+        if self.headless:
+            warnings.warn("render_mode='human' has no display here (matplotlib backend "
+                          f"{matplotlib.get_backend()!r}): nothing is shown and frames are not drawn. "
+                          "Use render_mode='rgb_array' for frames, or run where a display is.", UserWarning,
+                          stacklevel=4)
+        if mode == "human" and not self.headless:
             import matplotlib.pyplot as plt
 
             self._plt = plt
@@ -55,6 +66,8 @@ class Renderer:
         """Draw one frame: ``p, p_d`` (N, m), ``obs_p`` (K, m), ``obs_r, present`` (K,)."""
         from matplotlib.patches import Circle
 
+        if self.headless:
+            return None
         ax = self.ax
         ax.clear()
         f = self.scenario.formation
@@ -83,8 +96,22 @@ class Renderer:
         return np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
 
     def close(self) -> None:
-        if self.mode == "human":
+        if self.mode == "human" and not self.headless:
             self._plt.close(self.fig)
+
+
+#: matplotlib backends that draw to no screen
+NON_INTERACTIVE = {"agg", "cairo", "pdf", "pgf", "ps", "svg", "template", "module://matplotlib_inline.backend_inline"}
+
+
+def has_display() -> bool:
+    """Whether matplotlib can show a window here: an interactive backend (and, on Linux, a display)."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return False
+    import matplotlib
+    import matplotlib.pyplot  # noqa: F401 - resolves the backend matplotlib would use
+
+    return matplotlib.get_backend().lower() not in NON_INTERACTIVE
 
 
 class LazyRenderer:

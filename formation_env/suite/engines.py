@@ -23,6 +23,7 @@ machine is 30-60 times slower than with one.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import sys
@@ -72,6 +73,27 @@ def one_thread() -> None:
         torch.set_num_threads(1)
 
 
+@contextlib.contextmanager
+def single_threaded():
+    """One BLAS / OpenMP / torch thread inside the block, restored after (the in-process engine).
+
+    An SB3 policy's call takes ~0.7 ms on one torch thread and 24-48 ms on two under load:
+    the episodes are small and the threads only contend.
+    """
+    from threadpoolctl import threadpool_limits
+
+    torch = sys.modules.get("torch")                  # imported by a policy built before, if any
+    before = torch.get_num_threads() if torch is not None else None
+    with threadpool_limits(1):
+        if torch is not None:
+            torch.set_num_threads(1)
+        try:
+            yield
+        finally:
+            if torch is not None:
+                torch.set_num_threads(before)
+
+
 def make_tasks(todo: Iterable[tuple[str, str, int]], specs: dict[str, str], perturbation: Perturbation,
                workers: int, scenarios: dict[str, Scenario] | None = None, per_worker: int = 4,
                most: int = 25) -> list[Task]:
@@ -116,7 +138,8 @@ class LocalEngine:
         """Each task's rows as it finishes (in this process: each episode's row as it ends)."""
         if self.workers == 1:
             for task in tasks:
-                yield from ([row] for row in task_rows(task))
+                with single_threaded():  # the policies were built before: torch, if used, is loaded
+                    yield from ([row] for row in task_rows(task))
             return
         import multiprocessing
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait

@@ -157,7 +157,7 @@ def resolve_policies(specs: Sequence[str]) -> tuple[dict, dict]:
 
 
 def evaluate(policies: Sequence[str] | Mapping[str, Callable], scenarios: Sequence[str], seeds: Sequence[int], out, *,
-             perturbation: Perturbation | None = None, figures: bool = True, progress: bool = True,
+             perturbation: Perturbation | None = None, figures: bool = True, progress: bool | None = None,
              descriptions: Mapping[str, str] | None = None, engine=None) -> list[dict]:
     """Run (or resume) a suite and write its outputs (see the module docstring).
 
@@ -171,8 +171,8 @@ def evaluate(policies: Sequence[str] | Mapping[str, Callable], scenarios: Sequen
     perturbation : Perturbation, optional
     figures : bool
         Draw the comparison figures (one re-run per policy and scenario on the first seed).
-    progress : bool
-        Show a progress bar on stderr.
+    progress : bool or None
+        Show a progress bar on stderr: always (True), never (False), on a terminal (None).
     descriptions : mapping of name -> str, optional
         One line per policy for the summary.
     engine : LocalEngine or RayEngine, optional
