@@ -40,6 +40,17 @@ def config_from_data(cls, data: dict, overrides: dict):
     return cls(**data)
 
 
+def write_atomic(path: Path, text: str) -> None:
+    """``path`` holds ``text`` whole, or keeps what it held: written beside it, then renamed."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
 def append_row(path: Path, row: dict) -> None:
     """One CSV row (a header first in a new file), on disk before the call returns."""
     new = not path.exists()

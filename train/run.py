@@ -38,7 +38,7 @@ from formation_env.progress import Progress
 
 from . import bc
 from .adapters import MODES, OBSERVATIONS, REWARDS, FormationSB3VecEnv
-from .files import config_from_data, drop_rows_after, read_json_object, save_folder, whole_folders
+from .files import config_from_data, drop_rows_after, read_json_object, save_folder, whole_folders, write_atomic
 from .held_out import HeldOutEval, reference_score
 
 ALGOS = {"ppo": PPO, "sac": SAC}
@@ -241,8 +241,10 @@ rollout is dropped).
         meta = out / "meta.json"
         if meta.exists() and (out / "model.zip").exists() and json.loads(meta.read_text())["steps"] >= cfg.total_steps:
             return ALGOS[cfg.algo].load(str(out / "model.zip"), device="cpu")      # finished: left as it is
-        if not checkpoints(ckpt_dir):
-            raise FileNotFoundError(f"--resume: no checkpoint in {ckpt_dir}")
+        if not checkpoints(ckpt_dir):  # killed before its first checkpoint: nothing to lose, start over
+            print(f"train.run: no checkpoint in {ckpt_dir} yet; starting the run over", file=sys.stderr)
+            resume = False
+            drop_rows_after(out / "eval.csv", -1)
     elif stored.exists():
         raise FileExistsError(f"{out} holds a run already; pass --resume or another --out")
     venv = VecMonitor(make_env(cfg, num_envs=cfg.num_envs, seed=cfg.seed, reference_info=cfg.bc_samples > 0))
@@ -262,10 +264,10 @@ rollout is dropped).
             losses = bc.clone(model, obs, act, epochs=cfg.bc_epochs, seed=cfg.seed, progress=progress)
             (out / "bc.json").write_text(json.dumps({"samples": cfg.bc_samples, "epoch_losses": losses}) + "\n")
     # written once the run could start: a start that fails leaves no config.json to block the folder
-    stored.write_text(json.dumps(dataclasses.asdict(cfg), indent=1) + "\n")
+    write_atomic(stored, json.dumps(dataclasses.asdict(cfg), indent=1) + "\n")
     eval_env = make_env(cfg, num_envs=len(cfg.eval_seeds), seed=0, reset_seeds=cfg.eval_seeds)
     if not (out / "reference.json").exists():
-        (out / "reference.json").write_text(json.dumps(reference_score(eval_env)) + "\n")
+        write_atomic(out / "reference.json", json.dumps(reference_score(eval_env)) + "\n")
     norm = env if cfg.normalize else None
     saver = RolloutCheckpoint(ckpt_dir, cfg.checkpoint_every, norm, cfg.algo == "sac")
     callbacks = CallbackList([
@@ -295,7 +297,7 @@ rollout is dropped).
             "reference": getattr(venv.unwrapped.reference, "name", None),
             "reference_avoid": venv.unwrapped.reference_avoid,
             "seed": cfg.seed}
-    (out / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
+    write_atomic(out / "meta.json", json.dumps(meta, indent=1) + "\n")
     return model
 
 

@@ -1,0 +1,95 @@
+"""kill -9 at random moments: the evaluator and a training run, killed again and again, end as an
+uninterrupted run does.
+
+Each attempt is a real subprocess killed (its whole process group) after a random delay drawn
+from a fixed seed, so the kills land at start-up, while rows or checkpoints are written, and in
+between. The next attempt resumes; the last is let finish.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from formation_env.suite.evaluate import evaluate, read_rows
+
+GRID = ["Formation-StaticObstacle-v0", "Formation-MovingObstacle-v0"]
+
+
+def kill_at_random(cmd, delays, *, cwd=None) -> list[str]:
+    """Run ``cmd`` once per delay, SIGKILL-ing it then, until an attempt ends by itself; what each
+    attempt came to ("killed" or its exit code)."""
+    outcomes = []
+    for delay in delays:
+        if outcomes and outcomes[-1] != "killed":
+            break
+        proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                cwd=cwd)
+        try:
+            proc.wait(timeout=delay)
+            outcomes.append(str(proc.returncode))
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            outcomes.append("killed")
+    return outcomes
+
+
+def test_the_evaluator_survives_kill_9_at_random_moments(tmp_path):
+    out = tmp_path / "suite"
+    args = ["evaluate", "--policies", "nash-nsb-all", "zero", "--scenarios", *GRID, "--seeds", "12",
+            "--out", str(out), "--no-figures"]
+    rng = random.Random(0)
+    outcomes = kill_at_random([sys.executable, "-m", "formation_env", *args],
+                              [rng.uniform(0.8, 3.5) for _ in range(12)])
+    print("evaluator attempts:", outcomes)
+    assert outcomes.count("killed") >= 5, outcomes            # the kills happened, most mid-run
+    assert set(outcomes) <= {"killed", "0"}, outcomes          # no attempt failed on what a kill left
+    done = subprocess.run([sys.executable, "-m", "formation_env", *args], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    rows = read_rows(out / "episodes.jsonl")
+    keys = [(r["policy"], r["scenario"], r["seed"]) for r in rows]
+    assert len(keys) == len(set(keys)) == 48                  # every episode once: none lost, none twice
+    fresh = evaluate(["nash-nsb-all", "zero"], GRID, list(range(12)), tmp_path / "fresh", figures=False,
+                     progress=False)
+    strip = lambda r: {k: v for k, v in r.items() if k != "timing"}  # noqa: E731
+    by_key = {(r["policy"], r["scenario"], r["seed"]): strip(r) for r in rows}
+    assert all(by_key[(r["policy"], r["scenario"], r["seed"])] == strip(r) for r in fresh)
+    json.loads((out / "suite.json").read_text())              # whole
+    assert (out / "summary.md").read_text().startswith("#")
+
+
+def test_a_training_run_survives_kill_9_at_random_moments(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    cfg = tmp_path / "c.json"
+    cfg.write_text(json.dumps({"scenario": "Formation-StaticObstacle-v0", "num_envs": 2, "total_steps": 6144,
+                               "eval_every": 1024, "checkpoint_every": 512, "eval_seeds": [10000, 10001],
+                               "algo_kwargs": {"n_steps": 128, "batch_size": 128}}))
+    run = tmp_path / "run"
+    rng = random.Random(1)
+    outcomes = []
+    for delay in [rng.uniform(2.0, 9.0) for _ in range(5)]:
+        flag = ["--resume"] if (run / "config.json").exists() else []
+        outcomes += kill_at_random([sys.executable, "-m", "train.run", "--config", str(cfg), "--out", str(run),
+                                    "--no-progress", *flag], [delay], cwd=os.getcwd())
+        if outcomes[-1] == "0":
+            break
+        time.sleep(0.1)
+    print("training attempts:", outcomes)
+    assert outcomes.count("killed") >= 3, outcomes
+    assert set(outcomes) <= {"killed", "0"}, outcomes
+    flag = ["--resume"] if (run / "config.json").exists() else []
+    done = subprocess.run([sys.executable, "-m", "train.run", "--config", str(cfg), "--out", str(run),
+                           "--no-progress", *flag], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert json.loads((run / "meta.json").read_text())["steps"] >= 6144
+    lines = (run / "eval.csv").read_text().splitlines()
+    steps = [int(ln.split(",")[0]) for ln in lines[1:]]
+    assert steps == sorted(set(steps)) and len(lines[0].split(",")) == len(lines[-1].split(","))
