@@ -56,8 +56,8 @@ print("agents:", env.agents, "observation size:", len(obs["vehicle_0"]))
 
 # 4. The reference controller on it, with the figures an engineer looks at first.
 res = fe.simulate(scenario, fe.make_policy("nash-nsb-all", scenario), seed=0)
-print("reference: min obstacle clearance %.3f m, contacts %d" % (res.metrics["min_obstacle_clearance"],
-                                                                 res.metrics["obstacle_collisions"]))
+print(f"reference: min obstacle clearance {res.metrics['min_obstacle_clearance']:.3f} m, "
+      f"contacts {res.metrics['obstacle_collisions']}")
 figures.phase_plane(res, OUT / "reference_phase_plane.png")
 figures.clearances(res, OUT / "reference_clearances.png")
 

@@ -14,6 +14,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from formation_env.errors import InvalidArgumentError
+from formation_env.suite.evaluate import write_atomic  # the one writer of whole files
+
+__all__ = ["append_row", "config_from_data", "drop_rows_after", "read_json_object", "save_folder",
+           "whole_folders", "write_atomic"]
 
 
 def read_json_object(path) -> dict:
@@ -38,17 +42,6 @@ def config_from_data(cls, data: dict, overrides: dict):
     if unknown:
         raise InvalidArgumentError(f"unknown config keys {unknown}; known: {sorted(known)}")
     return cls(**data)
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """``path`` holds ``text`` whole, or keeps what it held: written beside it, then renamed."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with tmp.open("w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def append_row(path: Path, row: dict) -> None:

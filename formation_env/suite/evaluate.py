@@ -31,10 +31,12 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
+import hashlib
 import json
 import math
 import os
 import platform
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -94,14 +96,22 @@ def _cpu_name() -> str:
     return platform.processor() or "unknown"
 
 
-def _check_manifest(out: Path, perturbation: Perturbation) -> None:
-    """Refuse a folder of another perturbation; record every platform that wrote to it.
+def scenario_fingerprint(scenario) -> str:
+    """A digest of everything a scenario says (its full repr, every array entry in full)."""
+    with np.printoptions(threshold=sys.maxsize, floatmode="unique"):
+        return hashlib.sha256(repr(scenario).encode()).hexdigest()[:16]
+
+
+def _check_manifest(out: Path, perturbation: Perturbation, scenarios: Sequence[str]) -> None:
+    """Refuse a folder of another perturbation, or one whose rows were made on a scenario that has
+    changed since under the same ID; record every platform that wrote to it.
 
     Rows are bit-equal only within one platform: a folder resumed elsewhere lists both.
     """
     path = out / "suite.json"
     want = dataclasses.asdict(perturbation)
     here = platform_info()
+    prints = {sid: scenario_fingerprint(get_scenario(sid)) for sid in scenarios}
     have = {}
     if path.exists():
         try:
@@ -113,12 +123,18 @@ def _check_manifest(out: Path, perturbation: Perturbation) -> None:
             raise InvalidArgumentError(
                 f"{out} holds episodes of another suite ({have}); this run asks for {{'perturbation': {want}}}. "
                 "Use another --out or the same perturbation.")
+    known = have.get("scenarios", {})     # folders of release 0.1 have none: recorded from now on
+    changed = sorted(sid for sid, fp in prints.items() if sid in known and known[sid] != fp)
+    if changed:
+        raise InvalidArgumentError(f"{out} holds episodes of {changed} as they were defined before; the scenario(s) "
+                                   "changed since under the same ID. Use another --out, or a new version of the ID.")
     platforms = have.get("platforms", [])
-    if here not in platforms:
-        _write_atomic(path, json.dumps({"perturbation": want, "platforms": platforms + [here]}, indent=1) + "\n")
+    if here not in platforms or any(sid not in known for sid in prints):
+        write_atomic(path, json.dumps({"perturbation": want, "platforms": platforms + [here] if here not in platforms
+                                       else platforms, "scenarios": {**known, **prints}}, indent=1) + "\n")
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` so that a reader sees the old file or the new one, never a torn one."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     with tmp.open("w") as fh:
@@ -208,7 +224,7 @@ def evaluate(policies: Sequence[str] | Mapping[str, Callable], scenarios: Sequen
     except OSError as exc:
         raise InvalidArgumentError(f"cannot make the suite folder --out {out}: {exc.strerror}") from None
     with _one_writer(out):
-        _check_manifest(out, perturbation)
+        _check_manifest(out, perturbation, scenarios)
         path = out / "episodes.jsonl"
         done = {(r["policy"], r["scenario"], r["seed"]): r for r in read_rows(path)}
         _rewrite_if_torn(path, list(done.values()))
@@ -225,7 +241,7 @@ def evaluate(policies: Sequence[str] | Mapping[str, Callable], scenarios: Sequen
                     done[(row["policy"], row["scenario"], row["seed"])] = row
                 bar.update(len(batch))
         rows = [done[(p, s, int(k))] for s in scenarios for p in policies for k in seeds]
-        _write_atomic(out / "summary.md", summarize(rows, descriptions))
+        write_atomic(out / "summary.md", summarize(rows, descriptions))
         if figures:
             _figures(policies, scenarios, int(seeds[0]), perturbation, rows, out / "figures", progress)
         return rows
@@ -298,7 +314,7 @@ def _check_buildable(policies: Mapping[str, Callable], scenario_id: str, seed: i
 def _rewrite_if_torn(path: Path, rows: list[dict]) -> None:
     """Drop a torn last line so that appending starts on a fresh line."""
     if path.exists() and path.stat().st_size and not path.read_bytes().endswith(b"\n"):
-        _write_atomic(path, "".join(json.dumps(r) + "\n" for r in rows))   # a kill now loses no row
+        write_atomic(path, "".join(json.dumps(r) + "\n" for r in rows))   # a kill now loses no row
 
 
 # ------------------------------------------------------------------ summary
