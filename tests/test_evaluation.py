@@ -199,3 +199,16 @@ def test_a_policy_that_cannot_be_built_fails_before_any_episode(tmp_path, capsys
     assert not (tmp_path / "episodes.jsonl").exists() or not read_rows(tmp_path / "episodes.jsonl")
     assert main(["evaluate", "--policies", f"m=sb3:{tmp_path / 'nope' / 'model.zip'}", "--scenarios", TINY[0],
                  "--seeds", "1", "--out", str(tmp_path / "b"), "--no-figures"]) == 2
+
+
+def test_a_resume_refuses_a_scenario_changed_under_its_id(tmp_path, monkeypatch):
+    import formation_env.scenarios.registry as registry
+
+    sid = "Formation-StaticObstacle-v0"
+    evaluate(["zero"], [sid], [0], tmp_path, figures=False, progress=False)
+    assert json.loads((tmp_path / "suite.json").read_text())["scenarios"][sid]
+    monkeypatch.setitem(registry._REGISTRY, sid, fe.get_scenario(sid, u_max=5.0))   # the same ID, another task
+    with pytest.raises(fe.InvalidArgumentError, match="changed since under the same ID"):
+        evaluate(["zero"], [sid], [0, 1], tmp_path, figures=False, progress=False)
+    monkeypatch.undo()
+    assert len(evaluate(["zero"], [sid], [0, 1], tmp_path, figures=False, progress=False)) == 2
