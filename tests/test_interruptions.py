@@ -23,13 +23,15 @@ from formation_env.suite.evaluate import evaluate, read_rows
 GRID = ["Formation-StaticObstacle-v0", "Formation-MovingObstacle-v0"]
 
 
-def kill_at_random(cmd, delays, *, cwd=None) -> list[str]:
+def kill_at_random(cmd, delays, *, cwd=None, after=None) -> list[str]:
     """Run ``cmd`` once per delay, SIGKILL-ing it then, until an attempt ends by itself; what each
-    attempt came to ("killed" or its exit code)."""
+    attempt came to ("killed" or its exit code). ``after()`` is called after each attempt."""
     outcomes = []
     for delay in delays:
         if outcomes and outcomes[-1] != "killed":
             break
+        if after is not None and outcomes:
+            after()
         proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                 cwd=cwd)
         try:
@@ -47,10 +49,14 @@ def test_the_evaluator_survives_kill_9_at_random_moments(tmp_path):
     args = ["evaluate", "--policies", "nash-nsb-all", "zero", "--scenarios", *GRID, "--seeds", "12",
             "--out", str(out), "--no-figures"]
     rng = random.Random(0)
+    counts = []                                               # rows on disk after each killed attempt
     outcomes = kill_at_random([sys.executable, "-m", "formation_env", *args],
-                              [rng.uniform(0.8, 3.5) for _ in range(12)])
-    print("evaluator attempts:", outcomes)
-    assert outcomes.count("killed") >= 5, outcomes            # the kills happened, most mid-run
+                              [rng.uniform(0.8, 3.0) for _ in range(16)],
+                              after=lambda: counts.append(len(read_rows(out / "episodes.jsonl"))
+                                                          if (out / "episodes.jsonl").exists() else 0))
+    print("evaluator attempts:", outcomes, "rows after each kill:", counts)
+    assert outcomes.count("killed") >= 3, outcomes
+    assert sum(0 < c < 48 for c in counts) >= 2, counts       # kills that landed while rows were written
     assert set(outcomes) <= {"killed", "0"}, outcomes          # no attempt failed on what a kill left
     done = subprocess.run([sys.executable, "-m", "formation_env", *args], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
