@@ -34,7 +34,8 @@ def _cfg(**kw):
 @pytest.mark.parametrize("algo,mode,bc", [("ppo", "joint", 0), ("sac", "joint", 0), ("ppo", "shared", 0),
                                           ("ppo", "residual", 0), ("ppo", "shared", 512)])
 def test_every_training_mode_runs_and_its_model_goes_through_the_suite(tmp_path, algo, mode, bc):
-    kw = SMALL if algo == "ppo" else {"learning_starts": 256, "batch_size": 64, "policy_kwargs": {"net_arch": [32, 32]}}
+    kw = SMALL if algo == "ppo" else {"learning_starts": 256, "batch_size": 64, "buffer_size": 4096,
+                                      "policy_kwargs": {"net_arch": [32, 32]}}  # SB3 saves the whole buffer
     cfg = _cfg(algo=algo, mode=mode, bc_samples=bc, bc_epochs=2, algo_kwargs=kw,
                total_steps=2048)
     run = tmp_path / "run"
@@ -81,6 +82,55 @@ def test_a_resumed_ppo_run_makes_every_update_and_a_damaged_checkpoint_is_skippe
     assert model.num_timesteps == 2048 and model._n_updates == full._n_updates   # no update lost
 
 
+@pytest.mark.parametrize("algo,mode", [("ppo", "joint"), ("sac", "joint"), ("ppo", "shared"), ("ppo", "residual")])
+def test_a_resumed_run_equals_the_uninterrupted_one_bit_for_bit(tmp_path, algo, mode):
+    kw = dict(algo=algo, mode=mode, num_envs=2, checkpoint_every=512, scenario="Formation-StaticObstacle-v0",
+              algo_kwargs={"n_steps": 128, "batch_size": 128} if algo == "ppo" else {"learning_starts": 200,
+                                                                                    "batch_size": 64,
+                                                                                    "buffer_size": 4096})
+    total = 2048 if algo == "ppo" else 1024
+    whole = train(_cfg(total_steps=total, **kw), tmp_path / "whole", progress=False)
+    train(_cfg(total_steps=total // 2, **kw), tmp_path / "split", progress=False)      # stopped half-way
+    split = train(_cfg(total_steps=total, **kw), tmp_path / "split", resume=True, progress=False)
+    a, b = whole.policy.state_dict(), split.policy.state_dict()
+    assert all(th.equal(a[k], b[k]) for k in a)           # the same updates on the same data
+    assert (tmp_path / "whole" / "eval.csv").read_text() == (tmp_path / "split" / "eval.csv").read_text()
+
+
+def test_ppo_interrupted_mid_rollout_resumes_bit_for_bit(tmp_path, monkeypatch):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    import train.run as run_module
+
+    kw = dict(num_envs=2, checkpoint_every=512, scenario="Formation-StaticObstacle-v0",
+              algo_kwargs={"n_steps": 128, "batch_size": 128})
+    whole = train(_cfg(total_steps=2048, **kw), tmp_path / "whole", progress=False)
+
+    class CtrlC(BaseCallback):  # Ctrl-C 76 steps into the rollout that starts at 1024
+        def _on_step(self):
+            if self.num_timesteps == 1100:
+                raise KeyboardInterrupt
+            return True
+
+    real = run_module.CallbackList
+    monkeypatch.setattr(run_module, "CallbackList", lambda cbs: real([*cbs, CtrlC()]))
+    with pytest.raises(KeyboardInterrupt):
+        train(_cfg(total_steps=2048, **kw), tmp_path / "split", progress=False)
+    monkeypatch.undo()
+    split = train(_cfg(total_steps=2048, **kw), tmp_path / "split", resume=True, progress=False)
+    a, b = whole.policy.state_dict(), split.policy.state_dict()
+    assert all(th.equal(a[k], b[k]) for k in a)
+
+
+def test_a_checkpoint_without_run_state_still_resumes_and_says_so(tmp_path, capsys):
+    run = tmp_path / "run"
+    train(_cfg(total_steps=1024), run, progress=False)
+    for _, ck in checkpoints(run / "checkpoints"):
+        (ck / "run_state.pkl").unlink()                    # as an older release wrote them
+    assert train(_cfg(total_steps=2048), run, resume=True, progress=False).num_timesteps == 2048
+    assert "holds no run state" in capsys.readouterr().err
+
+
 def test_resume_refuses_another_config_and_leaves_a_finished_run_alone(tmp_path):
     run = tmp_path / "run"
     train(_cfg(total_steps=1024), run, progress=False)
@@ -93,7 +143,7 @@ def test_resume_refuses_another_config_and_leaves_a_finished_run_alone(tmp_path)
 
 
 def test_sac_checkpoints_keep_the_replay_buffer(tmp_path):
-    kw = {"learning_starts": 64, "batch_size": 32, "policy_kwargs": {"net_arch": [16]}}
+    kw = {"learning_starts": 64, "batch_size": 32, "buffer_size": 4096, "policy_kwargs": {"net_arch": [16]}}
     run = tmp_path / "run"
     train(_cfg(algo="sac", algo_kwargs=kw, total_steps=1024, num_envs=2, eval_every=1024,
                checkpoint_every=512), run, progress=False)

@@ -73,18 +73,18 @@ class FormationSB3VecEnv(VecEnv):
                  seed: int = 0, reset_seeds=None, observation: str = "local", reward: str = "cost",
                  **options) -> None:
         if mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+            raise InvalidArgumentError(f"mode must be one of {MODES}, got {mode!r}")
         if observation not in OBSERVATIONS or (mode == "shared" and observation != "local"):
-            raise ValueError(f"observation must be one of {OBSERVATIONS} ('local' in shared mode), "
+            raise InvalidArgumentError(f"observation must be one of {OBSERVATIONS} ('local' in shared mode), "
                              f"got {observation!r}")
         self.observation = observation
         if reward not in REWARDS:
-            raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+            raise InvalidArgumentError(f"reward must be one of {REWARDS}, got {reward!r}")
         self.reward = reward
         if reset_seeds is not None and len(reset_seeds) != num_envs:
-            raise ValueError(f"reset_seeds must hold {num_envs} seeds, one per copy; got {len(reset_seeds)}")
+            raise InvalidArgumentError(f"reset_seeds must hold {num_envs} seeds, one per copy; got {len(reset_seeds)}")
         if not residual_scale > 0:
-            raise ValueError(f"residual_scale must be > 0, got {residual_scale!r}")
+            raise InvalidArgumentError(f"residual_scale must be > 0, got {residual_scale!r}")
         options.setdefault("reference_info", mode == "residual")
         self.mode = mode
         self._ep = Episodes(scenario, num_envs, make_options(options),
@@ -169,6 +169,16 @@ class FormationSB3VecEnv(VecEnv):
     def get_images(self):
         return [None] * self.num_envs
 
+    def get_state(self) -> dict:
+        """Where every copy is (the batched core, its random generators, the reference's memory):
+        what a checkpoint keeps so that a resume continues the same episodes (:mod:`train.resume_state`)."""
+        return {"episodes": self._ep, "started": self._started, "seeds": list(self._seeds)}
+
+    def set_state(self, state: dict) -> None:
+        """Continue from a :meth:`get_state` of an env made with the same arguments."""
+        self._ep, self._started, self._seeds = state["episodes"], state["started"], list(state["seeds"])
+        self.scenario = self._ep.scenario
+
     # ------------------------------------------------------------------ helpers
     @property
     def reference(self):
@@ -196,7 +206,7 @@ class FormationSB3VecEnv(VecEnv):
             return np.zeros((self.num_envs,) + self.action_space.shape, np.float32)
         ref = self._ep.infos.get("reference_action")
         if ref is None:
-            raise ValueError("create the env with reference_info=True to read the reference actions")
+            raise InvalidArgumentError("create the env with reference_info=True to read the reference actions")
         return (ref / self.scale).reshape(self.num_envs, -1).astype(np.float32)
 
     def _row_seeds(self) -> list:

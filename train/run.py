@@ -36,7 +36,7 @@ from formation_env._validate import flag, integer, positive, text
 from formation_env.errors import ArgumentTypeError, FormationEnvError, InvalidArgumentError
 from formation_env.progress import Progress
 
-from . import bc
+from . import bc, resume_state
 from .adapters import MODES, OBSERVATIONS, REWARDS, FormationSB3VecEnv
 from .files import config_from_data, drop_rows_after, read_json_object, save_folder, whole_folders, write_atomic
 from .held_out import HeldOutEval, reference_score
@@ -167,6 +167,7 @@ class RolloutCheckpoint(BaseCallback):
         self.folder, self.every, self.norm, self.buffer, self.keep = Path(folder), every, normalize, replay_buffer, keep
         self._next = 0
         self.rollout_start = 0           # the step count at which the current rollout began
+        self._start_state: bytes | None = None   # the run state then (PPO's parameters have not moved since)
 
     def _on_training_start(self) -> None:
         self._next = (self.num_timesteps // self.every + 1) * self.every
@@ -174,6 +175,8 @@ class RolloutCheckpoint(BaseCallback):
 
     def _on_rollout_start(self) -> None:
         self.rollout_start = self.num_timesteps
+        if not self.buffer and self.model._last_obs is not None:   # PPO (SAC starts a "rollout" every step)
+            self._start_state = resume_state.capture(self.model)
         if self.num_timesteps >= self._next:
             self._next = (self.num_timesteps // self.every + 1) * self.every
             self.save()
@@ -181,12 +184,16 @@ class RolloutCheckpoint(BaseCallback):
     def _on_step(self) -> bool:
         return True
 
-    def save(self) -> Path:
-        return save_checkpoint(self.model, self.folder, self.norm, self.buffer, self.keep)
+    def save(self, *, at_rollout_start: bool = False) -> Path:
+        """A checkpoint now, or (PPO interrupted mid-rollout) as the rollout started."""
+        state = self._start_state if at_rollout_start else None
+        return save_checkpoint(self.model, self.folder, self.norm, self.buffer, self.keep, state=state)
 
 
-def save_checkpoint(model, folder: Path, normalize, replay_buffer: bool, keep: int = 2) -> Path:
-    """Write ``folder/step_<n>/`` atomically (see :class:`RolloutCheckpoint`)."""
+def save_checkpoint(model, folder: Path, normalize, replay_buffer: bool, keep: int = 2, *,
+                    state: bytes | None = None) -> Path:
+    """Write ``folder/step_<n>/`` atomically (see :class:`RolloutCheckpoint`); ``state`` is a
+    :func:`train.resume_state.capture` to write instead of the run state now."""
     def write(tmp: Path) -> None:
         tmp.mkdir()
         model.save(str(tmp / "model.zip"))
@@ -194,6 +201,10 @@ def save_checkpoint(model, folder: Path, normalize, replay_buffer: bool, keep: i
             normalize.save(str(tmp / "vecnormalize.pkl"))
         if replay_buffer:
             model.save_replay_buffer(str(tmp / "replay_buffer.pkl"))
+        captured = state if state is not None else (resume_state.capture(model) if model._last_obs is not None
+                                                    else None)
+        if captured is not None:  # the episodes and random streams (and VecNormalize then), for an exact resume
+            resume_state.write(captured, tmp)
 
     n = int(model.num_timesteps)
     return save_folder(folder, f"step_{n}", write, "state.json", {"steps": n}, prefix="step_", keep=keep)
@@ -210,6 +221,9 @@ def _load_newest(ckpt_dir: Path, Algo, venv, cfg):
                 if not (path / "replay_buffer.pkl").exists():
                     raise FileNotFoundError("its replay buffer is missing")
                 model.load_replay_buffer(str(path / "replay_buffer.pkl"))
+            if not resume_state.restore(model, path):
+                print(f"train.run: {path.name} holds no run state (an older checkpoint): the resume continues "
+                      "on fresh episodes and new random streams", file=sys.stderr)
             return model, env, steps, errors
         except Exception as exc:  # noqa: BLE001 - any damage to one checkpoint: try the one before
             errors.append(f"{path.name}: {type(exc).__name__}: {exc}")
@@ -284,7 +298,7 @@ rollout is dropped).
                 # PPO's parameters are those of the rollout's start: the partial rollout is dropped,
                 # and the counter set back so that the resumed run makes whole rollouts as before
                 model.num_timesteps = saver.rollout_start
-            saver.save()
+            saver.save(at_rollout_start=cfg.algo == "ppo")
             print(f"train.run: interrupted at {model.num_timesteps} steps; checkpoint saved, "
                   f"--resume continues", file=sys.stderr)
             raise
