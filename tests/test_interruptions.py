@@ -74,28 +74,32 @@ def test_the_evaluator_survives_kill_9_at_random_moments(tmp_path):
 
 def test_a_training_run_survives_kill_9_at_random_moments(tmp_path):
     pytest.importorskip("stable_baselines3")
+    from train.run import checkpoints
+
     cfg = tmp_path / "c.json"
-    cfg.write_text(json.dumps({"scenario": "Formation-StaticObstacle-v0", "num_envs": 2, "total_steps": 6144,
+    cfg.write_text(json.dumps({"scenario": "Formation-StaticObstacle-v0", "num_envs": 2, "total_steps": 12288,
                                "eval_every": 1024, "checkpoint_every": 512, "eval_seeds": [10000, 10001],
                                "algo_kwargs": {"n_steps": 128, "batch_size": 128}}))
     run = tmp_path / "run"
     rng = random.Random(1)
-    outcomes = []
-    for delay in [rng.uniform(2.0, 9.0) for _ in range(5)]:
+    outcomes, progress = [], []          # how each attempt ended; the newest checkpoint after each kill
+    for delay in [rng.uniform(3.0, 8.0) for _ in range(8)]:
         flag = ["--resume"] if (run / "config.json").exists() else []
         outcomes += kill_at_random([sys.executable, "-m", "train.run", "--config", str(cfg), "--out", str(run),
                                     "--no-progress", *flag], [delay], cwd=os.getcwd())
-        if outcomes[-1] == "0":
+        if outcomes[-1] != "killed":
             break
+        found = checkpoints(run / "checkpoints")
+        progress.append(found[-1][0] if found else 0)
         time.sleep(0.1)
-    print("training attempts:", outcomes)
-    assert outcomes.count("killed") >= 3, outcomes
+    print("training attempts:", outcomes, "newest checkpoint after each kill:", progress)
     assert set(outcomes) <= {"killed", "0"}, outcomes
+    assert sum(0 < s < 12288 for s in progress) >= 2, progress   # kills that landed mid-run, after progress
     flag = ["--resume"] if (run / "config.json").exists() else []
     done = subprocess.run([sys.executable, "-m", "train.run", "--config", str(cfg), "--out", str(run),
                            "--no-progress", *flag], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
-    assert json.loads((run / "meta.json").read_text())["steps"] >= 6144
+    assert json.loads((run / "meta.json").read_text())["steps"] >= 12288
     lines = (run / "eval.csv").read_text().splitlines()
     steps = [int(ln.split(",")[0]) for ln in lines[1:]]
     assert steps == sorted(set(steps)) and len(lines[0].split(",")) == len(lines[-1].split(","))

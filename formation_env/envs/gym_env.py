@@ -102,4 +102,5 @@ class FormationEnv(gym.Env):
         return self._renderer.frame()
 
     def close(self) -> None:
-        self._renderer.close()
+        if getattr(self, "_renderer", None) is not None:  # a constructor that refused its input made none
+            self._renderer.close()

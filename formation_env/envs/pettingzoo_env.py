@@ -119,7 +119,8 @@ class FormationParallelEnv(ParallelEnv):
         return self._renderer.frame()
 
     def close(self) -> None:
-        self._renderer.close()
+        if getattr(self, "_renderer", None) is not None:  # a constructor that refused its input made none
+            self._renderer.close()
 
     # ------------------------------------------------------------------ helpers
     # agents are all live or none (the episode ends for the team), so both follow vehicle order

@@ -99,4 +99,5 @@ class FormationVectorEnv(VectorEnv):
         return self._renderer.frame()
 
     def close_extras(self, **kwargs) -> None:
-        self._renderer.close()
+        if getattr(self, "_renderer", None) is not None:  # a constructor that refused its input made none
+            self._renderer.close()
