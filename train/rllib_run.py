@@ -33,6 +33,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from formation_env._validate import integer, positive, text
 from formation_env.errors import FormationEnvError, InvalidArgumentError
 
 from .files import append_row, config_from_data, drop_rows_after, read_json_object, save_folder, whole_folders
@@ -88,23 +89,18 @@ class RLlibConfig:
             raise InvalidArgumentError(f"library must be 'rllib' in an RLlib config, got {self.library!r}")
         for name in ("iterations", "train_batch_size", "minibatch_size", "num_epochs", "checkpoint_every",
                      "num_envs_per_env_runner"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise InvalidArgumentError(f"{name} must be an int >= 1, got {v!r}")
+            integer(name, getattr(self, name), low=1)
         for name in ("num_env_runners", "seed"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise InvalidArgumentError(f"{name} must be an int >= 0, got {v!r}")
+            integer(name, getattr(self, name), low=0)
         for name in ("lr", "gamma", "collision_penalty"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
-                raise InvalidArgumentError(f"{name} must be a number >= 0, got {v!r}")
-        if not (isinstance(self.hidden, list) and self.hidden
-                and all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in self.hidden)):
+            positive(name, getattr(self, name), allow_zero=True)
+        if not isinstance(self.hidden, list) or not self.hidden:
             raise InvalidArgumentError(f"hidden must be a non-empty list of ints >= 1, got {self.hidden!r}")
+        for k, h in enumerate(self.hidden):
+            integer(f"hidden[{k}]", h, low=1)
         import formation_env as fe
 
-        fe.get_scenario(self.scenario)                       # an unknown ID fails now
+        fe.get_scenario(text("scenario", self.scenario))     # an unknown ID fails now
 
     @classmethod
     def from_file(cls, path, **overrides) -> RLlibConfig:
