@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import reprlib
 
 import numpy as np
 
@@ -96,21 +97,25 @@ def seed_value(name: str, seed):
     return int(seed)
 
 
-def finite_array(name: str, value, *, shape: tuple | None = None, ndim: int | None = None,
-                 max_abs: float | None = None):
-    """Return ``value`` as a float64 array; check shape (``-1`` = any), finiteness and magnitude.
-
-    Refused: ragged nesting, strings, None, complex and bool entries (none of them is a
-    real number, though numpy would convert some).
-    """
+def real_array(name: str, value) -> np.ndarray:
+    """``value`` as a float64 array of any shape; ragged nesting, strings, None, complex and bool
+    entries are refused (none of them is a real number, though numpy would convert some)."""
     try:
         raw = np.asarray(value)
     except ValueError:  # ragged nesting
-        raise ShapeError(f"{name} must be a rectangular array of real numbers, got {value!r}") from None
+        raise ShapeError(f"{name} must be a rectangular array of real numbers, got {reprlib.repr(value)}") from None
     if raw.dtype.kind not in "iuf":
         what = {"b": "bool", "c": "complex", "U": "str", "S": "bytes"}.get(raw.dtype.kind, "non-numeric")
-        raise ArgumentTypeError(f"{name} must be an array of real numbers, got {what} entries: {value!r}")
-    arr = raw.astype(np.float64, copy=False)
+        raise ArgumentTypeError(f"{name} must be an array of real numbers, got {what} entries: "
+                                f"{reprlib.repr(value)}")
+    return raw.astype(np.float64, copy=False)
+
+
+def finite_array(name: str, value, *, shape: tuple | None = None, ndim: int | None = None,
+                 max_abs: float | None = None):
+    """Return ``value`` as a float64 array (:func:`real_array`); check shape (``-1`` = any),
+    finiteness and magnitude."""
+    arr = real_array(name, value)
     if ndim is not None and arr.ndim != ndim:
         raise ShapeError(f"{name} must have {ndim} dimension(s), got shape {arr.shape}")
     if shape is not None:

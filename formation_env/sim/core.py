@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import fits_in_memory, integer, seed_value
+from .._validate import fits_in_memory, integer, real_array, seed_value
 from ..errors import ArgumentTypeError, InvalidArgumentError, ShapeError
 from . import obstacles as obstacle_arrays
 from .dynamics import step as zoh_step
@@ -178,16 +178,8 @@ class BatchCore:
 
     def check_action(self, u, name: str = "action") -> np.ndarray:
         """Validated accelerations (B, N, m) float64: right shape, finite, within ±u_max."""
-        if type(u) is not np.ndarray or u.dtype != np.float64:  # the fast path: float64 arrays
-            try:
-                raw = np.asarray(u)
-            except ValueError:
-                raise ShapeError(f"{name} must be a rectangular array, got a ragged {type(u).__name__}") from None
-            if raw.dtype.kind not in "iuf":  # complex, bool and str are not accelerations
-                what = {"b": "bool", "c": "complex", "U": "str"}.get(raw.dtype.kind, "non-numeric")
-                raise ArgumentTypeError(f"{name} must be an array of real numbers, got {what} entries")
-            u = raw.astype(np.float64)
-        arr = u
+        # float64 arrays skip the conversion (the usual case); complex, bool and str are no accelerations
+        arr = u if type(u) is np.ndarray and u.dtype == np.float64 else real_array(name, u)
         want = (self.B, self.N, self.m)
         if arr.shape != want:
             raise ShapeError(f"{name} must have shape {want}, got {arr.shape}")
