@@ -256,15 +256,19 @@ class Scenario:
         off = self.formation.offsets
         return p[..., None, :] + off, v[..., None, :] + np.zeros_like(off), a
 
+    def start_room(self, init_noise: float | None = None) -> float:
+        """How far [m] an obstacle present at t = 0 must stay from a slot (surface to centre): the
+        vehicle, the start gap and the largest initial noise (a diagonal); the scenario's noise by default."""
+        noise = self.init_noise if init_noise is None else init_noise
+        return self.vehicle_radius + INITIAL_GAP + noise * math.sqrt(self.formation.dim)
+
     def realize(self, rng: np.random.Generator) -> Scenario:
         """This scenario with its random parts drawn from ``rng`` (itself if none)."""
         if self.random_obstacles is None:
             return self
         speed = float(np.linalg.norm(self.reference(0.0)[1]))
-        # room for the vehicle, the start gap and the largest initial noise (a diagonal)
-        room = self.vehicle_radius + INITIAL_GAP + self.init_noise * math.sqrt(self.formation.dim)
         drawn = self.random_obstacles.draw(rng, max(speed, 1e-3), self.duration,
-                                           clear_of=(self.desired(0.0)[0], room))
+                                           clear_of=(self.desired(0.0)[0], self.start_room()))
         return dataclasses.replace(self, obstacles=drawn, random_obstacles=None)
 
     def initial_state(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

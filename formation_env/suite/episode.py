@@ -23,7 +23,7 @@ from ..envs.simulate import SimulationResult, simulate
 from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..scenarios import get_scenario
 from ..sim.obstacles import Obstacle
-from ..sim.scenario import INITIAL_GAP, Scenario
+from ..sim.scenario import Scenario
 
 #: the key of a row's timing fields (``policy_ms_per_step``, ``episode_seconds``)
 TIMING = "timing"
@@ -70,8 +70,7 @@ class Perturbation:
         """``scenario`` perturbed for ``seed`` (its own random parts stay for the episode's seed)."""
         rng = np.random.default_rng([int(seed), 0x5EED])  # a stream apart from the episode's own
         noise = max(scenario.init_noise, self.position)
-        start = scenario.desired(0.0)[0]
-        room = scenario.vehicle_radius + INITIAL_GAP + noise * np.sqrt(start.shape[1])
+        start, room = scenario.desired(0.0)[0], scenario.start_room(noise)
         obstacles = []
         for ob in scenario.obstacles:
             m = ob.center.shape[0]
