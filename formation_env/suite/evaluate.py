@@ -129,9 +129,10 @@ def _check_manifest(out: Path, perturbation: Perturbation, scenarios: Sequence[s
         raise InvalidArgumentError(f"{out} holds episodes of {changed} as they were defined before; the scenario(s) "
                                    "changed since under the same ID. Use another --out, or a new version of the ID.")
     platforms = have.get("platforms", [])
-    if here not in platforms or any(sid not in known for sid in prints):
-        write_atomic(path, json.dumps({"perturbation": want, "platforms": platforms + [here] if here not in platforms
-                                       else platforms, "scenarios": {**known, **prints}}, indent=1) + "\n")
+    manifest = {"perturbation": want, "platforms": platforms if here in platforms else platforms + [here],
+                "scenarios": {**known, **prints}}
+    if manifest != have:  # something new to record
+        write_atomic(path, json.dumps(manifest, indent=1) + "\n")
 
 
 def write_atomic(path: Path, text: str) -> None:
