@@ -40,10 +40,10 @@ def _wrappers(model):
     return norm, monitor, env
 
 
-def capture(model) -> bytes:
-    """The run state of ``model`` now (see the module docstring), pickled; with VecNormalize's
-    statistics as its own ``save`` would write them (a PPO interrupted mid-rollout checkpoints
-    the state its rollout started from)."""
+def capture(model) -> tuple[bytes, bytes | None]:
+    """The run state of ``model`` now (see the module docstring), pickled, and VecNormalize's
+    statistics as its own ``save`` writes them (None without it): a PPO interrupted mid-rollout
+    checkpoints both as its rollout started."""
     norm, monitor, adapter = _wrappers(model)
     state = {
         "adapter": adapter.get_state(),
@@ -55,16 +55,15 @@ def capture(model) -> bytes:
         "torch": th.get_rng_state(), "numpy": np.random.get_state(),  # noqa: NPY002 - SB3 seeds the legacy global stream
         "python": random.getstate(),
         "action_space": model.action_space.np_random,
-        "vecnormalize": None if norm is None else pickle.dumps(norm),
     }
-    return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+    return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL), None if norm is None else pickle.dumps(norm)
 
 
-def write(captured: bytes, folder: Path) -> None:
+def write(captured: tuple[bytes, bytes | None], folder: Path) -> None:
     """Write a :func:`capture` into a checkpoint ``folder``: the run state, and VecNormalize's file."""
+    state, norm = captured
     folder = Path(folder)
-    (folder / FILE).write_bytes(captured)
-    norm = pickle.loads(captured)["vecnormalize"]  # noqa: S301 - made by capture() in this process
+    (folder / FILE).write_bytes(state)
     if norm is not None:
         (folder / "vecnormalize.pkl").write_bytes(norm)
 

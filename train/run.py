@@ -167,7 +167,7 @@ class RolloutCheckpoint(BaseCallback):
         self.folder, self.every, self.norm, self.buffer, self.keep = Path(folder), every, normalize, replay_buffer, keep
         self._next = 0
         self.rollout_start = 0           # the step count at which the current rollout began
-        self._start_state: bytes | None = None   # the run state then (PPO's parameters have not moved since)
+        self._start_state: tuple | None = None   # the run state then (PPO's parameters have not moved since)
 
     def _on_training_start(self) -> None:
         self._next = (self.num_timesteps // self.every + 1) * self.every
@@ -191,20 +191,20 @@ class RolloutCheckpoint(BaseCallback):
 
 
 def save_checkpoint(model, folder: Path, normalize, replay_buffer: bool, keep: int = 2, *,
-                    state: bytes | None = None) -> Path:
+                    state: tuple | None = None) -> Path:
     """Write ``folder/step_<n>/`` atomically (see :class:`RolloutCheckpoint`); ``state`` is a
     :func:`train.resume_state.capture` to write instead of the run state now."""
     def write(tmp: Path) -> None:
         tmp.mkdir()
         model.save(str(tmp / "model.zip"))
-        if normalize is not None:
-            normalize.save(str(tmp / "vecnormalize.pkl"))
         if replay_buffer:
             model.save_replay_buffer(str(tmp / "replay_buffer.pkl"))
         captured = state if state is not None else (resume_state.capture(model) if model._last_obs is not None
                                                     else None)
-        if captured is not None:  # the episodes and random streams (and VecNormalize then), for an exact resume
+        if captured is not None:  # the episodes, random streams and VecNormalize's statistics: an exact resume
             resume_state.write(captured, tmp)
+        elif normalize is not None:
+            normalize.save(str(tmp / "vecnormalize.pkl"))
 
     n = int(model.num_timesteps)
     return save_folder(folder, f"step_{n}", write, "state.json", {"steps": n}, prefix="step_", keep=keep)
