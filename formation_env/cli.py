@@ -62,11 +62,18 @@ def _cmd_list(args) -> int:
     return 0
 
 
-def _cmd_policies(args) -> int:
+def _policy_lines() -> list[str]:
+    """One line per registered policy: its spec form and what it is (``policies`` and ``evaluate --help``)."""
+    lines = []
     for name in list_policies():
         entry = policy_entry(name)
         shown = f"{name}:<argument>" if entry.takes_argument else name
-        print(f"{shown:<22}  {entry.description}")
+        lines.append(f"{shown:<22}  {entry.description}")
+    return lines
+
+
+def _cmd_policies(args) -> int:
+    print("\n".join(_policy_lines()))
     return 0
 
 
@@ -151,11 +158,7 @@ EXAMPLES = """examples:
 
 
 def _policy_epilog() -> str:
-    lines = []
-    for name in list_policies():
-        entry = policy_entry(name)
-        lines.append(f"  {name + (':<argument>' if entry.takes_argument else ''):<24}{entry.description}")
-    return "policies (name[:argument], optionally label=name):\n" + "\n".join(lines)
+    return "policies (name[:argument], optionally label=name):\n" + "\n".join("  " + ln for ln in _policy_lines())
 
 
 def build_parser() -> argparse.ArgumentParser:

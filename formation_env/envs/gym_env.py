@@ -80,9 +80,8 @@ class FormationEnv(gym.Env):
         return self._ep.state()[0], team_info(self._ep.infos, 0)
 
     def step(self, action):
-        if self._ended or not self._ep.started:
-            why = "the episode has ended (terminated or truncated)" if self._ended else "step() before reset()"
-            raise InvalidArgumentError(f"{why}: call reset() first")
+        if self._ended:  # (a step before any reset is refused by Episodes.step)
+            raise InvalidArgumentError("the episode has ended (terminated or truncated): call reset() first")
         try:
             shape = np.shape(action)
         except ValueError:  # ragged lists
