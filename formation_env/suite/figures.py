@@ -183,12 +183,13 @@ def _limits(res, steps) -> tuple[np.ndarray, np.ndarray]:
     return pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0
 
 
-def _frame(ax, lo, hi) -> None:
+def _frame(ax, lo, hi, fontsize=None) -> None:
+    """An x-y panel: limits ``lo``-``hi``, equal axes, labels, a grid."""
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal", adjustable="box")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    ax.set_xlabel("x [m]", fontsize=fontsize)
+    ax.set_ylabel("y [m]", fontsize=fontsize)
     ax.grid(alpha=0.3)
 
 
@@ -415,13 +416,8 @@ def compare(results: dict, path=None):
         _draw_state(ax, res, k, colors, trail_from=win.start)
         clear = res.metrics.get("min_obstacle_clearance", np.inf)
         ax.set_title(f"{name}\nt = {res.t[k]:.1f} s, min clearance {clear:.2f} m", fontsize=8)
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(min(lo[1], -3), max(hi[1], 3))
-        ax.set_aspect("equal", adjustable="box")
+        _frame(ax, (lo[0], min(lo[1], -3)), (hi[0], max(hi[1], 3)), fontsize=7)
         ax.tick_params(labelsize=7)
-        ax.set_xlabel("x [m]", fontsize=7)
-        ax.set_ylabel("y [m]", fontsize=7)
-        ax.grid(alpha=0.3)
     fig.legend(handles=_legend_handles(first), fontsize=6, ncol=8, loc="outside upper center")
     ax = fig.add_subplot(grid[rows, :])
     f = first.scenario.formation
