@@ -22,7 +22,8 @@ import functools
 import sys
 from pathlib import Path
 
-from formation_env.errors import FormationEnvError
+from formation_env._validate import integer
+from formation_env.errors import FormationEnvError, InvalidArgumentError
 
 from .files import config_from_data, read_json_object
 
@@ -94,8 +95,10 @@ def run_grid(configs, seeds, out, *, address: str | None = None, cpus_per_trial:
     configs = [str(Path(c).resolve()) for c in configs]
     for c in configs:                                       # every config is checked before anything runs
         load_config(c, seed=0, total_steps=total_steps, iterations=iterations)
-    if not seeds or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
-        raise ValueError(f"seeds must be ints >= 0, got {seeds!r}")
+    if not seeds:
+        raise InvalidArgumentError("seeds must be a non-empty list of ints >= 0, got none")
+    for k, s in enumerate(seeds):
+        integer(f"seeds[{k}]", s, low=0)
     stems = [Path(c).stem for c in configs]
     if len(set(stems)) != len(stems):
         raise ValueError(f"two configs share a name {stems}: their run folders would collide")

@@ -25,8 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import positive
-from ..errors import InvalidArgumentError
+from .._validate import integer, positive
 from ..sim.formation import Formation
 from ..sim.geometry import Geometry, geometry, surface_distances
 
@@ -44,10 +43,8 @@ class ObservationLayout:
     """
 
     def __init__(self, formation: Formation, k_obstacles: int = 3, sensing_range: float = 5.0) -> None:
-        if isinstance(k_obstacles, bool) or not isinstance(k_obstacles, (int, np.integer)) or k_obstacles < 0:
-            raise InvalidArgumentError(f"k_obstacles must be an int >= 0, got {k_obstacles!r}")
         self.formation = formation
-        self.k = int(k_obstacles)
+        self.k = integer("k_obstacles", k_obstacles, low=0)
         self.sensing_range = positive("sensing_range", sensing_range)
         N, self.m = formation.n_vehicles, formation.dim
         self._nbrs = [formation.neighbours(i) for i in range(N)]

@@ -208,8 +208,7 @@ def triangle(rows: int = 4, spacing: float = 1.0, *, m: int = 2) -> Formation:
     below it. ``rows=4`` gives the thesis's 10 vehicles and 18 edges; the
     thesis's edge weights (its Fig. 7.1) are not in the text, so all weights are 1.
     """
-    if isinstance(rows, bool) or not isinstance(rows, int) or rows < 1:
-        raise InvalidArgumentError(f"rows must be an int >= 1, got {rows!r}")
+    rows = integer("rows", rows, low=1)
     s = positive("spacing", spacing)
     index, points = {}, []
     for r in range(rows):
@@ -233,8 +232,7 @@ def line(n: int, spacing: float = 1.0, *, abreast: bool = True, m: int = 2) -> F
     ``abreast=True`` puts them side by side (along -y); ``False`` puts them in a column
     behind the leader (along -x).
     """
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise InvalidArgumentError(f"n must be an int >= 1, got {n!r}")
+    n = integer("n", n, low=1)
     s = positive("spacing", spacing)
     pts = [(0.0, -i * s) if abreast else (-i * s, 0.0) for i in range(n)]
     return Formation(_planar(pts, m), tuple((i, i + 1) for i in range(n - 1)), name=f"line{n}")
@@ -246,8 +244,7 @@ def wedge(arm: int = 2, spacing: float = 1.0, angle_deg: float = 30.0, *, m: int
     Each arm is a chain from the leader; the two vehicles at the same depth are linked too,
     so the V keeps its opening. ``angle_deg`` is the half-angle of the V from the -x axis.
     """
-    if isinstance(arm, bool) or not isinstance(arm, int) or arm < 1:
-        raise InvalidArgumentError(f"arm must be an int >= 1, got {arm!r}")
+    arm = integer("arm", arm, low=1)
     s = positive("spacing", spacing)
     ang = positive("angle_deg", angle_deg)
     if ang >= 90:
@@ -264,9 +261,7 @@ def wedge(arm: int = 2, spacing: float = 1.0, angle_deg: float = 30.0, *, m: int
 
 def grid(rows: int = 3, cols: int = 3, spacing: float = 1.0, *, m: int = 2) -> Formation:
     """A ``rows x cols`` grid, 4-neighbour links, the leader at the front-left corner."""
-    for nm, val in (("rows", rows), ("cols", cols)):
-        if isinstance(val, bool) or not isinstance(val, int) or val < 1:
-            raise InvalidArgumentError(f"{nm} must be an int >= 1, got {val!r}")
+    rows, cols = integer("rows", rows, low=1), integer("cols", cols, low=1)
     s = positive("spacing", spacing)
     pts = [(-r * s, -c * s) for r in range(rows) for c in range(cols)]
     edges = []

@@ -30,6 +30,7 @@ import sys
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
+from .._validate import integer
 from ..errors import InvalidArgumentError
 from ..sim.scenario import Scenario
 from .episode import Perturbation, episode
@@ -117,9 +118,7 @@ def make_tasks(todo: Iterable[tuple[str, str, int]], specs: dict[str, str], pert
 
 def check_workers(workers) -> int:
     """``workers`` if it is an int >= 1, else a clear error."""
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise InvalidArgumentError(f"workers must be an int >= 1, got {workers!r}")
-    return workers
+    return integer("workers", workers, low=1)
 
 
 class LocalEngine:
