@@ -44,6 +44,9 @@ VARIANTS = {   # name -> (params, why the mechanism is there)
     "no-push": (_nsb(min_slide=0.0), "a tangential push, growing from zero, against head-on deadlock"),
     "no-enclosing-circles": (_nsb(enclose_clusters=False),
                              "overlapping safety circles gone round as one, so no wedge between them holds a vehicle"),
+    "no-team-sides": (_nsb(team_sides=False),
+                      "one side of a cluster for the whole team, so that two vehicles pressed together are "
+                      "not pushed into each other"),
     "no-vehicle-avoidance": (dataclasses.replace(DEFAULT, vehicle_safety_distance=None),
                              "the other vehicles as constraints of the same QP (0.5 m between centres)"),
 }
@@ -58,19 +61,23 @@ def _make(params, scenario, seed=None):
 
 def table(rows: list[dict]) -> str:
     out = ["| configuration | episodes | contact-free | vehicles touching an obstacle (mean) | Σ J_i | "
-           "formation RMS [m] | recovered (final < 5 cm) | max jump [m/s²] (median / max) | reactivations (mean) | "
-           "why it is there |",
-           "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+           "Σ J_i minus the default's, paired | formation RMS [m] | recovered (final < 5 cm) | "
+           "max jump [m/s²] (median / max) | reactivations (mean) | why it is there |",
+           "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    default = {(r["scenario"], r["seed"]): r["cost_total"] for r in rows if r["policy"] == "nash-nsb-all"}
     for name, (_, why) in VARIANTS.items():
         g = [r for r in rows if r["policy"] == name]
         if not g:
             continue
+        diff, diff_half = ci95([r["cost_total"] - default[r["scenario"], r["seed"]] for r in g
+                                if (r["scenario"], r["seed"]) in default])
         free = np.mean([r["obstacle_collisions"] == 0 and r["vehicle_collisions"] == 0 for r in g])
         cost, half = ci95([r["cost_total"] for r in g])
         jumps = [r["max_command_jump"] for r in g]
         touching = np.mean([r["vehicles_in_contact"] for r in g])
         out.append(f"| `{name}` | {len(g)} | {100 * free:.1f}% | {touching:.2f} | "
-                   f"{cost:.4g} ± {half:.2g} | {np.mean([r['formation_error_rms'] for r in g]):.3f} | "
+                   f"{cost:.4g} ± {half:.2g} | {'—' if name == 'nash-nsb-all' else f'{diff:+.4g} ± {diff_half:.2g}'} | "
+                   f"{np.mean([r['formation_error_rms'] for r in g]):.3f} | "
                    f"{100 * np.mean([r['formation_error_final'] < 0.05 for r in g]):.1f}% | "
                    f"{np.median(jumps):.2f} / {max(jumps):.2f} | {np.mean([r['reactivations'] for r in g]):.2f} | "
                    f"{why} |")
@@ -87,7 +94,8 @@ def main() -> int:
                     figures=False, progress=sys.stderr.isatty(), descriptions={k: v[1] for k, v in VARIANTS.items()})
     text = table(rows)
     head = (f"{len(SCENARIOS)} scenarios × {args.seeds} perturbed seeds (the suite's `Perturbation`), every "
-            f"configuration on the same seeds; Σ J_i as mean ± 95% CI half width over episodes.\n\n")
+            f"configuration on the same seeds; Σ J_i as mean ± 95% CI half width over episodes, and its "
+            f"difference to the default's on the same (scenario, seed), the same way.\n\n")
     (Path(args.out) / "ablation.md").write_text(head + text + "\n")
     print(head + text)
     return 0

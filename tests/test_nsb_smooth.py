@@ -1,5 +1,6 @@
 """The smooth obstacle layer (the default): closed forms, a second solver, continuity, safety, escapes."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -210,6 +211,51 @@ def test_clusters_chain_and_their_circle_encloses_every_member():
     far = np.array([[[0.0, 0.0], [1.5, 0.0], [0.75, 2.6]]])     # 2.7 m from both centres: no overlap
     _, _, _, _, member = _clusters(far, np.zeros_like(far), np.ones((1, 3)), np.ones((1, 3), bool))
     assert member[0].all()
+
+
+def test_the_team_keeps_one_side_of_a_cluster():
+    # two overlapping circles (one cluster, its side kept in the root's slot 0); two vehicles at
+    # rest west of it, driven east into it, one either side of the centre line. Alone, each would
+    # turn its own way (the north one north: side -1 here; the south one +1)
+    obs, d = [(5.0, 0.7), (5.0, -0.7)], [1.2, 1.2]
+    p, v, u = [(3.0, 0.25), (3.0, -0.25)], np.zeros((2, 2)), [(3.0, 0.0), (3.0, 0.0)]
+    _, _, alone = command(p, v, u, obs, d, params=NSBParams(team_sides=False))
+    assert alone[0, :, 0].tolist() == [-1.0, 1.0]
+    # the north one already keeps +1: the south one takes it too, instead of pushing into it
+    kept = np.zeros((1, 2, 2))
+    kept[0, 0, 0] = 1.0
+    _, _, team = command(p, v, u, obs, d, side=kept)
+    assert team[0, :, 0].tolist() == [1.0, 1.0]
+    _, _, split = command(p, v, u, obs, d, side=kept, params=NSBParams(team_sides=False))
+    assert split[0, :, 0].tolist() == [1.0, 1.0] and alone[0, 1, 0] == 1.0   # (its own choice agrees)
+    kept[0, 0, 0] = -1.0
+    _, _, team = command(p, v, u, obs, d, side=kept)
+    assert team[0, :, 0].tolist() == [-1.0, -1.0]
+    _, _, split = command(p, v, u, obs, d, side=kept, params=NSBParams(team_sides=False))
+    assert split[0, :, 0].tolist() == [-1.0, 1.0]
+    # nobody keeps one yet: a tie of votes goes to +1, for both
+    _, _, fresh = command(p, v, u, obs, d)
+    assert fresh[0, :, 0].tolist() == [1.0, 1.0]
+
+
+def test_split_round_a_cluster_two_vehicles_stall_each_other():
+    # a dense random field where two neighbours went round a moving cluster on opposite sides and
+    # pressed into each other for 16 s (the safety runs' Dense6 seed 851, before team sides)
+    from formation_env.suite.episode import Perturbation, run_episode
+
+    base = fe.get_scenario("Formation-RandomObstacles-v0")
+    dense = dataclasses.replace(base, random_obstacles=fe.RandomObstacles(count=6, gap=1.0))
+
+    def final(params):
+        row, _ = run_episode("x", lambda sc, s: fe.NashNSBBCPolicy(sc, params=params), base.id, 851,
+                             Perturbation(), scenario=dense)
+        assert row["obstacle_collisions"] == 0 and row["vehicle_collisions"] == 0
+        return row["formation_error_final"]
+
+    default = fe.NashNSBParams()
+    assert final(default) < 0.05
+    split = dataclasses.replace(default, nsb=dataclasses.replace(default.nsb, team_sides=False))
+    assert final(split) > 1.0
 
 
 def test_a_moving_obstacle_is_kept_at_its_distance():

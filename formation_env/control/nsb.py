@@ -108,6 +108,10 @@ class NSBParams:
         Smooth layer: safety circles less than this apart [m] count as overlapping, so the
         team goes round them as one instead of squeezing into the gap (none of a formation's
         vehicles fits a gap much narrower than their spacing).
+    team_sides : bool
+        Smooth layer: the whole team goes round a cluster's enclosing circle on one side (the
+        one its vehicles already keep, else the one most of them would pick), so that two
+        vehicles pressed together are never pushed into each other.
     level : {"acceleration", "thesis"}
         ``"acceleration"``: the task at acceleration level (the module docstring).
         ``"thesis"``: the thesis's eq. 36 read literally, its velocity-level task output
@@ -127,6 +131,7 @@ class NSBParams:
     enclose_clusters: bool = True
     cluster_gap: float = 0.5
     vehicle_weight: float = 1e2
+    team_sides: bool = True
 
     def __post_init__(self) -> None:
         for name in ("k_p", "k_d", "obstacle_weight", "vehicle_weight"):
@@ -137,6 +142,7 @@ class NSBParams:
         if self.lookahead is not None:
             positive("lookahead", self.lookahead, allow_zero=True)
         flag("enclose_clusters", self.enclose_clusters)
+        flag("team_sides", self.team_sides)
         if self.activation not in ACTIVATIONS:
             raise InvalidArgumentError(f"activation must be one of {ACTIVATIONS}, got {self.activation!r}")
         if self.level not in LEVELS:

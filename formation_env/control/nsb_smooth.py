@@ -47,6 +47,14 @@ pocket. Each cluster of circles that overlap (transitively, and counting a circl
 overlaps a cluster's enclosing circle) adds the circle enclosing it as a constraint of weight
 ``vehicle_weight``, asking at most ``ENCLOSING_PULL`` of a vehicle already inside it, and the
 push goes round that circle instead of round its members.
+
+**One side of a cluster for the team** (``team_sides``). The circle round a cluster is large,
+and two neighbours reaching it at different moments may pick opposite sides; pressed together
+on it (their pair constraint binding), each one's push then points into the other and both
+stall. A vehicle starting to push round a cluster takes the side the team already keeps for it
+(most of the vehicles keeping one; a tie: the lowest-indexed one's), else the side most of the
+vehicles starting at the same step would pick, else +1. Lone obstacles keep the per-vehicle
+rule: a formation splitting round a small obstacle is the thesis's behaviour.
 """
 
 from __future__ import annotations
@@ -102,7 +110,8 @@ def smooth_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, side_p
         if (delta > 0).any() and params.min_slide > 0 and m > 1:
             # a cluster's kept side lives in its root obstacle's slot (members keep none)
             kept = np.concatenate([side_prev[:, :, :K], side_prev[:, :, :E]], axis=2)
-            push, sense = _push(u_nom, r_o, qd, delta, kept, params, tangent)
+            shared = np.arange(K + E) >= K if params.team_sides else np.zeros(K + E, bool)
+            push, sense = _push(u_nom, r_o, qd, delta, kept, params, tangent, shared)
             u0 = u0 + push
             side[:, :, :K] = np.where(member[:, None, :], sense[:, :, K:], sense[:, :, :K]) if E else sense
     else:
@@ -133,14 +142,28 @@ def smooth_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, side_p
     return a, active, side
 
 
-def _push(u_nom, r_o, qd, delta, side_prev, params, tangent):
-    """The deadlock push and the kept sides (see the module docstring), shapes (B, N, m), (B, N, T)."""
+def _push(u_nom, r_o, qd, delta, side_prev, params, tangent, shared):
+    """The deadlock push and the kept sides (see the module docstring), shapes (B, N, m), (B, N, T).
+
+    ``shared`` (T,) marks the tasks the team goes round on one side (clusters' circles).
+    """
     pushing = delta > 0
     t = tangent(r_o, u_nom[:, :, None, :])                             # (B, N, T, m)
     turn_rel = np.sum(t * qd, axis=-1)                                 # the side the vehicle passes on
     turn_nom = np.sum(t * u_nom[:, :, None, :], axis=-1)
     fresh = np.where(np.abs(turn_rel) > 1e-3, np.sign(turn_rel),
                      np.where(np.abs(turn_nom) > 1e-6, np.sign(turn_nom), 1.0))
+    if shared.any():
+        # one side per cluster for the whole team: the one its vehicles keep (most of them; a tie:
+        # the lowest-indexed one's), else the one most of those starting to push would pick, else
+        # +1. Split round a big circle, two vehicles pressed together would push into each other.
+        held = side_prev != 0
+        first = np.take_along_axis(side_prev, np.argmax(held, axis=1)[:, None, :], axis=1)[:, 0]
+        kept_sum = side_prev.sum(axis=1)
+        votes = np.sum(np.where(pushing & ~held, fresh, 0.0), axis=1)
+        team = np.where(held.any(axis=1), np.where(kept_sum != 0, np.sign(kept_sum), first),
+                        np.where(votes != 0, np.sign(votes), 1.0))                       # (B, T)
+        fresh = np.where(shared, team[:, None, :], fresh)
     sense = np.where(pushing, np.where(side_prev != 0, side_prev, fresh), 0.0)
     push = params.min_slide * np.where(pushing, delta, 0.0) * sense
     return np.einsum("bnt,bntm->bnm", push, t), sense
