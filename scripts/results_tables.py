@@ -7,11 +7,16 @@ which the suite's explicit policies override: for every policy here they are one
 ``Formation-StaticObstacle-v0`` is counted. Prints two Markdown tables: every policy over all
 (distinct) scenarios, and the reference against each other policy paired on shared
 (scenario, seed) episodes (mean difference of Σ J_i with the 95% interval over those pairs).
+With ``--write docs/results.md`` they, and the per-scenario matrix of five policies, replace the
+blocks between that file's ``<!-- results_tables: NAME -->`` and ``<!-- /results_tables -->``
+lines instead.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
+from pathlib import Path
 
 import numpy as np
 
@@ -19,6 +24,8 @@ from formation_env.suite.evaluate import ci95, read_rows
 
 SAME_TASK = ("Formation-StaticObstacleLeader-v0", "Formation-StaticObstacleLeaderTight-v0")
 REFERENCE = "nash-nsb-all"
+#: the policies of docs/results.md's per-scenario matrix (every one is in the suite's summary.md)
+MATRIX = ["nash-nsb-all", "nash-cbf", "consensus-apf", "nash-nsb-leader-3r", "nash-nsb-thesis"]
 
 
 def _fmt(mean: float, half: float) -> str:
@@ -59,18 +66,47 @@ def paired(rows: list[dict], policies: list[str]) -> str:
     return "\n".join(out)
 
 
+def per_scenario(rows: list[dict], policies: list[str]) -> str:
+    """Contact-free share · Σ J_i (mean ± 95% CI half width over the seeds) per scenario."""
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    out = ["| scenario | " + " | ".join(policies) + " |", "|---|" + "---:|" * len(policies)]
+    for sid in scenarios:
+        cells = []
+        for p in policies:
+            g = [r for r in rows if r["policy"] == p and r["scenario"] == sid]
+            free = np.mean([r["obstacle_collisions"] == 0 and r["vehicle_collisions"] == 0 for r in g])
+            cells.append(f"{100 * free:.0f}% · {_fmt(*ci95([r['cost_total'] for r in g]))}")
+        out.append(f"| {sid} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def write_blocks(path: Path, blocks: dict[str, str]) -> None:
+    """Replace each ``<!-- results_tables: NAME -->`` ... ``<!-- /results_tables -->`` block of ``path``."""
+    text = path.read_text()
+    for name, body in blocks.items():
+        pattern = re.compile(rf"(<!-- results_tables: {name} -->\n).*?(\n<!-- /results_tables -->)", re.S)
+        if not pattern.search(text):
+            raise SystemExit(f"{path} has no '<!-- results_tables: {name} -->' block")
+        text = pattern.sub(lambda m, body=body: m.group(1) + body + m.group(2), text)
+    path.write_text(text)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", default="docs/results/episodes.jsonl")
+    ap.add_argument("--write", type=Path, default=None, help="replace the tables in this Markdown file")
     args = ap.parse_args()
     rows = [r for r in read_rows(args.rows) if r["scenario"] not in SAME_TASK]
     policies = list(dict.fromkeys(r["policy"] for r in rows))
     n_sc = len({r["scenario"] for r in rows})
-    print(f"{len(rows)} episodes: {len(policies)} policies × {n_sc} distinct scenarios × their seeds; "
-          "mean ± 95% CI half width (Student t) over episodes.\n")
-    print(overall(rows, policies))
-    print(f"\nPaired on the same (scenario, seed) episodes, against {REFERENCE}:\n")
-    print(paired(rows, policies))
+    summary = (f"{len(rows)} episodes: {len(policies)} policies × {n_sc} distinct scenarios × their seeds; "
+               "mean ± 95% CI half width (Student t) over episodes.\n\n" + overall(rows, policies)
+               + f"\n\nPaired on the same (scenario, seed) episodes, against {REFERENCE}:\n\n" + paired(rows, policies))
+    matrix = per_scenario(rows, [p for p in MATRIX if p in policies])
+    if args.write is not None:
+        write_blocks(args.write, {"overall": summary, "per-scenario": matrix})
+    else:
+        print(summary + "\n\n" + matrix)
     return 0
 
 
