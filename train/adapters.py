@@ -40,10 +40,10 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 from formation_env import Episodes, InvalidArgumentError
 from formation_env.envs.options import make_options
 
+from .objective import REWARDS, training_reward
+
 MODES = ("joint", "residual", "shared")
 OBSERVATIONS = ("local", "state")
-REWARDS = ("cost", "log_cost")
-LOG_COST_SCALE = 0.1  # c0 of reward="log_cost"
 
 
 class FormationSB3VecEnv(VecEnv):
@@ -123,8 +123,7 @@ class FormationSB3VecEnv(VecEnv):
         rewards, terminated, truncated = self._ep.step(a, residual=self.mode == "residual")
         #: the core's infos and rewards of this step, (B, N, ...), before finished copies are reset
         self.step_infos, self.step_rewards = self._ep.infos, rewards
-        if self.reward == "log_cost":
-            rewards = -np.log1p(-rewards / LOG_COST_SCALE)
+        rewards = training_reward(rewards, self.reward)
         obs = self._observe()
         done = terminated | truncated
         n_per = self.N if self.mode == "shared" else 1

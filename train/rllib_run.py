@@ -36,7 +36,16 @@ from pathlib import Path
 from formation_env._validate import integer, positive, text
 from formation_env.errors import FormationEnvError, InvalidArgumentError
 
-from .files import append_row, config_from_data, drop_rows_after, read_json_object, save_folder, whole_folders
+from . import objective
+from .files import (
+    append_row,
+    config_from_data,
+    drop_rows_after,
+    read_json_object,
+    save_folder,
+    whole_folders,
+    write_atomic,
+)
 
 ENV_NAME = "formation_env_parallel"   # RLlib's name of the env creator below
 MODULE = "shared"
@@ -64,7 +73,10 @@ class RLlibConfig:
     lr, gamma : float
     hidden : list of int
         Hidden layer sizes of the policy and value networks.
-    collision_penalty : float
+    collision_penalty : float or None
+        Per vehicle-step in contact; ``None`` (default): priced from the reference
+        (:func:`train.objective.priced_penalty`). The run refuses a penalty under which a floor
+        beats the reference (:mod:`train.objective`; ``objective.json`` in the run folder).
     checkpoint_every : int
         In iterations (the last one always checkpoints).
     """
@@ -81,7 +93,7 @@ class RLlibConfig:
     lr: float = 3e-4
     gamma: float = 0.99
     hidden: list = field(default_factory=lambda: [64, 64])
-    collision_penalty: float = 10.0
+    collision_penalty: float | None = None
     checkpoint_every: int = 10
 
     def __post_init__(self) -> None:
@@ -92,8 +104,10 @@ class RLlibConfig:
             integer(name, getattr(self, name), low=1)
         for name in ("num_env_runners", "seed"):
             integer(name, getattr(self, name), low=0)
-        for name in ("lr", "gamma", "collision_penalty"):
+        for name in ("lr", "gamma"):
             positive(name, getattr(self, name), allow_zero=True)
+        if self.collision_penalty is not None:
+            positive("collision_penalty", self.collision_penalty, allow_zero=True)
         if not isinstance(self.hidden, list) or not self.hidden:
             raise InvalidArgumentError(f"hidden must be a non-empty list of ints >= 1, got {self.hidden!r}")
         for k, h in enumerate(self.hidden):
@@ -117,6 +131,11 @@ def make_env(env_config: dict):
                                                  collision_penalty=env_config["collision_penalty"]))
 
 
+def penalty(cfg: RLlibConfig) -> float:
+    """The run's collision penalty, priced from the reference where the config gives none."""
+    return objective.priced_penalty(cfg.scenario, cfg.seed) if cfg.collision_penalty is None else cfg.collision_penalty
+
+
 def algorithm_config(cfg: RLlibConfig):
     """RLlib's ``PPOConfig`` of a run: one module shared by every vehicle."""
     from ray.rllib.algorithms.ppo import PPOConfig
@@ -126,7 +145,7 @@ def algorithm_config(cfg: RLlibConfig):
     register_env(ENV_NAME, make_env)
     return (
         PPOConfig()
-        .environment(ENV_NAME, env_config={"scenario": cfg.scenario, "collision_penalty": cfg.collision_penalty})
+        .environment(ENV_NAME, env_config={"scenario": cfg.scenario, "collision_penalty": penalty(cfg)})
         .multi_agent(policies={MODULE}, policy_mapping_fn=_shared)
         .env_runners(num_env_runners=cfg.num_env_runners, num_envs_per_env_runner=cfg.num_envs_per_env_runner,
                      num_cpus_per_env_runner=1)
@@ -172,7 +191,9 @@ def train(cfg: RLlibConfig, out, *, resume: bool = False, progress: bool = True,
             raise FileExistsError(f"{out} holds a run already; pass --resume or another --out")
         then = json.loads((out / "config.json").read_text())
         now = dataclasses.asdict(cfg)
-        changed = sorted(k for k in set(then) | set(now) if k != "iterations" and then.get(k) != now.get(k))
+        defaults = {f.name: f.default for f in dataclasses.fields(RLlibConfig)}   # a field added since
+        changed = sorted(k for k in set(then) | set(now)
+                         if k != "iterations" and then.get(k, defaults.get(k)) != now.get(k))
         if changed:
             raise InvalidArgumentError(f"{out} was made with another config ({changed} differ from "
                                        f"{out / 'config.json'}); resume it with that one (only iterations "
@@ -182,7 +203,12 @@ def train(cfg: RLlibConfig, out, *, resume: bool = False, progress: bool = True,
     found = _checkpoints(out / "checkpoints")
     if resume and (out / "meta.json").exists():
         return json.loads((out / "meta.json").read_text())       # finished: left as it is
+    aim = objective.check_config(cfg)
+    if not aim.passed:
+        raise InvalidArgumentError("under this collision penalty a floor beats the reference on the training "
+                                   "distribution:\n" + aim.summary() + "\nuse collision_penalty null (priced)")
     out.mkdir(parents=True, exist_ok=True)
+    write_atomic(out / "objective.json", json.dumps(aim.as_dict(), indent=1) + "\n")
     started = not ray.is_initialized()
     if started:
         ray.init(address=address, include_dashboard=False, log_to_driver=False,

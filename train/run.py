@@ -36,7 +36,7 @@ from formation_env._validate import flag, integer, positive, text
 from formation_env.errors import ArgumentTypeError, FormationEnvError, InvalidArgumentError
 from formation_env.progress import Progress
 
-from . import bc, resume_state
+from . import bc, objective, resume_state
 from .adapters import MODES, OBSERVATIONS, REWARDS, FormationSB3VecEnv
 from .files import config_from_data, drop_rows_after, read_json_object, save_folder, whole_folders, write_atomic
 from .held_out import HeldOutEval, reference_score
@@ -66,7 +66,14 @@ class TrainConfig:
         Held-out episode seeds (training copies start at ``seed``, far below them).
     eval_every, checkpoint_every : int
         In time steps.
-    collision_penalty : float
+    collision_penalty : float or None
+        Subtracted from a vehicle's reward per step in contact; ``None`` (default): priced from
+        the reference, so that one contact vehicle-step costs more than its whole episode
+        (:func:`train.objective.priced_penalty`).
+    check_objective : bool
+        Refuse to train unless, under this reward and penalty, the reference beats the
+        ``zero`` and ``nash`` floors on the training distribution (:mod:`train.objective`;
+        the check is written to ``objective.json`` either way).
     residual_scale : float
     normalize : bool
         VecNormalize on observations and rewards.
@@ -87,7 +94,8 @@ class TrainConfig:
     eval_seeds: list = field(default_factory=lambda: list(range(10_000, 10_008)))
     eval_every: int = 20_000
     checkpoint_every: int = 50_000
-    collision_penalty: float = 10.0
+    collision_penalty: float | None = None
+    check_objective: bool = True
     residual_scale: float = 2.0
     normalize: bool = True
     bc_samples: int = 0
@@ -108,9 +116,11 @@ class TrainConfig:
             raise ArgumentTypeError(f"eval_seeds must be a non-empty list of ints >= 0, got {self.eval_seeds!r}")
         for k, s in enumerate(self.eval_seeds):
             integer(f"eval_seeds[{k}]", s, low=0)
-        positive("collision_penalty", self.collision_penalty, allow_zero=True)
+        if self.collision_penalty is not None:
+            positive("collision_penalty", self.collision_penalty, allow_zero=True)
         positive("residual_scale", self.residual_scale)
         flag("normalize", self.normalize)
+        flag("check_objective", self.check_objective)
         if not isinstance(self.algo_kwargs, dict):
             raise ArgumentTypeError(f"algo_kwargs must be a JSON object, got {self.algo_kwargs!r}")
         if self.bc_samples and self.mode == "residual":
@@ -141,10 +151,17 @@ class ProgressBar(BaseCallback):
         self._bar.__exit__(None, None, None)
 
 
+def collision_penalty(cfg: TrainConfig) -> float:
+    """The config's penalty per contact vehicle-step, priced from the reference where ``None``."""
+    if cfg.collision_penalty is None:
+        return objective.priced_penalty(cfg.scenario, cfg.seed)
+    return float(cfg.collision_penalty)
+
+
 def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, reference_info: bool = False):
     return FormationSB3VecEnv(cfg.scenario, num_envs, mode=cfg.mode, residual_scale=cfg.residual_scale,
                               seed=seed, reset_seeds=reset_seeds, observation=cfg.observation, reward=cfg.reward,
-                              collision_penalty=cfg.collision_penalty,
+                              collision_penalty=collision_penalty(cfg),
                               reference_info=reference_info or cfg.mode == "residual")
 
 
@@ -248,7 +265,9 @@ rollout is dropped).
         if not stored.exists():
             raise FileNotFoundError(f"--resume: no checkpoint in {ckpt_dir} ({out} holds no run)")
         then, now = json.loads(stored.read_text()), dataclasses.asdict(cfg)
-        changed = sorted(k for k in set(then) | set(now) if k != "total_steps" and then.get(k) != now.get(k))
+        defaults = {f.name: f.default for f in dataclasses.fields(TrainConfig)}  # a field added since
+        changed = sorted(k for k in set(then) | set(now)
+                         if k != "total_steps" and then.get(k, defaults.get(k)) != now.get(k))
         if changed:
             raise ValueError(f"{out} was made with another config ({changed} differ from {stored}); resume "
                              "it with that one (only total_steps may change), or use another --out")
@@ -261,6 +280,12 @@ rollout is dropped).
             drop_rows_after(out / "eval.csv", -1)
     elif stored.exists():
         raise FileExistsError(f"{out} holds a run already; pass --resume or another --out")
+    aim = objective.check_config(cfg)
+    if cfg.check_objective and not aim.passed:
+        raise InvalidArgumentError(
+            "under this reward a floor beats the reference on the training distribution, so a learner "
+            "would be taught to do worse than it:\n" + aim.summary()
+            + "\nuse reward 'cost' and collision_penalty null (priced), or set check_objective false")
     venv = VecMonitor(make_env(cfg, num_envs=cfg.num_envs, seed=cfg.seed, reference_info=cfg.bc_samples > 0))
     Algo = ALGOS[cfg.algo]
     if resume:
@@ -279,6 +304,7 @@ rollout is dropped).
             (out / "bc.json").write_text(json.dumps({"samples": cfg.bc_samples, "epoch_losses": losses}) + "\n")
     # written once the run could start: a start that fails leaves no config.json to block the folder
     write_atomic(stored, json.dumps(dataclasses.asdict(cfg), indent=1) + "\n")
+    write_atomic(out / "objective.json", json.dumps(aim.as_dict(), indent=1) + "\n")
     eval_env = make_env(cfg, num_envs=len(cfg.eval_seeds), seed=0, reset_seeds=cfg.eval_seeds)
     if not (out / "reference.json").exists():
         write_atomic(out / "reference.json", json.dumps(reference_score(eval_env)) + "\n")
