@@ -135,7 +135,10 @@ reward is the sum over vehicles (the per-vehicle rewards are in `info["vehicle_r
 * Truncation after {sc.n_steps} steps (`max_episode_steps`).
 * Termination only with `terminate_on_collision=True`, when a vehicle touches an obstacle or
   another vehicle; the whole team ends.
-* Vector env: next-step autoreset (`metadata["autoreset_mode"]`).
+* Vector env: next-step autoreset by default; `autoreset_mode="SameStep"` (the ending step
+  restarts the sub-env, its last observation in `info["final_obs"]`) or `"Disabled"`
+  (`reset(options={{"reset_mask": mask}})` restarts the masked rows; TorchRL's mode); the mode in
+  `metadata["autoreset_mode"]`.
 
 ## Infos
 

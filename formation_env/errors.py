@@ -58,8 +58,11 @@ def reject_unknown(kind: str, given: Iterable[str], allowed: Iterable[str]) -> N
     unknown = sorted(set(given) - set(allowed))
     if unknown:
         hints = "".join(did_you_mean(u, allowed) for u in unknown)
+        # Python's own wording too: wrappers that drop an argument the env does not take match
+        # on it (TorchRL's GymEnv retries without ``frameskip`` on "unexpected keyword argument")
+        python = ", ".join(f"unexpected keyword argument {u!r}" for u in unknown)
         raise ArgumentTypeError(
-            f"unknown {kind} {', '.join(map(repr, unknown))}; "
+            f"unknown {kind} {', '.join(map(repr, unknown))} ({python}); "
             f"expected one of {', '.join(allowed)}.{hints}"
         )
 

@@ -314,6 +314,12 @@ def vec_env(**kw):
     return fe.FormationVectorEnv(3, scenario=SCENARIO, reference_info=False, **kw)
 
 
+def _masked_reset(mask):
+    env = vec_env(autoreset_mode="Disabled")
+    env.reset(seed=0)
+    env.reset(options={"reset_mask": mask})
+
+
 def vec_step(action, reset=True):
     env = vec_env()
     if reset:
@@ -332,7 +338,11 @@ cases("vector env", {
     "action (10, 2)": lambda: vec_step(np.zeros((10, 2))), "action (3, 2, 10)": lambda: vec_step(np.zeros((3, 2, 10))),
     "action nan": lambda: vec_step(np.full((3, 10, 2), NAN)), "action complex": lambda: vec_step(
         np.zeros((3, 10, 2)) + 1j),
-    "reset options unknown": lambda: vec_env().reset(seed=0, options={"colour": 1})},
+    "reset options unknown": lambda: vec_env().reset(seed=0, options={"colour": 1}),
+    "autoreset_mode 'sometimes'": lambda: vec_env(autoreset_mode="sometimes"),
+    "autoreset_mode 1": lambda: vec_env(autoreset_mode=1),
+    "reset_mask ints": lambda: _masked_reset([1, 0, 1]), "reset_mask too short": lambda: _masked_reset([True, False]),
+    "reset_mask with next-step autoreset": lambda: vec_env().reset(options={"reset_mask": np.ones(3, bool)})},
       lambda f: f())
 
 # ------------------------------------------------------------------ the suite
