@@ -59,7 +59,7 @@ def page(sid: str) -> str:
     f = sc.formation
     N, m, K = f.n_vehicles, f.dim, sc.n_obstacle_slots
     opt = fe.EnvOptions()
-    lay = ObservationLayout(f, opt.k_obstacles, opt.sensing_range)
+    lay = ObservationLayout.from_options(f, opt)
     state_dim = fe.StateLayout(N, m, K).dim
     figs = f"thesis Figs. {sc.thesis_figures}" if sc.thesis_figures != "-" else "not a thesis figure"
     return f"""# {sid}
@@ -113,7 +113,9 @@ error ({3 * m}); for each of up to {lay.D} neighbours (graph order, zero-padded)
 error, relative velocity and a mask ({lay.D * (2 * m + 1)}); the {opt.k_obstacles} nearest present obstacles
 whose surface is within {opt.sensing_range:g} m, nearest first (relative position, relative velocity,
 radius, mask; {opt.k_obstacles * (2 * m + 2)}); the leader's tracking error ({2 * m}, zero for followers); an
-is-leader flag. Entry names: `env.observation_names`; definitions in
+is-leader flag. With `k_vehicles=k`, then the k nearest other vehicles within the sensing range
+(relative position, relative velocity, mask; k·{2 * m + 1}), and with `agent_id=True` a one-hot
+of the vehicle's index ({N}). Entry names: `env.observation_names`; definitions in
 `formation_env/envs/observations.py`.
 
 The global state (`env.state()`, and the Gymnasium observation), {state_dim} float64 entries:
@@ -157,14 +159,16 @@ plain Python values (floats, bools, lists for vectors); the Gymnasium and vector
 | `terminate_on_collision` | `{opt.terminate_on_collision}` | see Episode end |
 | `collision_penalty` | `{opt.collision_penalty:g}` | per step in contact |
 | `k_obstacles` | `{opt.k_obstacles}` | obstacle slots per local observation |
-| `sensing_range` | `{opt.sensing_range:g}` | [m], surface distance |
+| `sensing_range` | `{opt.sensing_range:g}` | [m], surface distance (centre distance for vehicles) |
+| `k_vehicles` | `{opt.k_vehicles}` | nearest-vehicle slots per local observation |
+| `agent_id` | `{opt.agent_id}` | a one-hot of the vehicle's index in each local observation |
 | `reference_info` | `{opt.reference_info}` | compute the reference action for the infos |
 | `reference` | `None` | the reference controller: a `formation_env.Policy` built for the scenario, a policy spec (`"nash-cbf"`), or `None` for `{sc.reference_policy}` |
 | `reference_avoid` | `None` | shorthand for `reference=NashNSBBCPolicy(scenario, avoid=...)` (`"all"`, `"leader"`, `"none"`) |
 | `max_episode_steps` | `{sc.n_steps}` | truncation length |
 
-Unknown arguments raise `formation_env.ArgumentTypeError` (a `TypeError`) naming the accepted ones; `reset(options=...)` takes no options (the Gymnasium and
-vector envs refuse any, the PettingZoo env warns). To change the scenario itself, pass a Scenario:
+Unknown arguments raise `formation_env.ArgumentTypeError` (a `TypeError`) naming the accepted ones; `reset(options=...)` takes no options but the
+vector env's `reset_mask` with `autoreset_mode="Disabled"` (the Gymnasium and vector envs refuse any other, the PettingZoo env warns). To change the scenario itself, pass a Scenario:
 `formation_env.parallel_env(formation_env.get_scenario("{sid}", u_max=5.0))`.
 
 ## Version history

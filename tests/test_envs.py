@@ -357,3 +357,51 @@ def test_the_cli_refuses_negative_seeds_and_huge_suites(capsys, tmp_path):
     err = capsys.readouterr().err
     assert "seed must be None or an int >= 0, got -1" in err and "--first-seed must be >= 0" in err
     assert "at most 2,000,000" in err and "Traceback" not in err
+
+
+def test_nearest_vehicles_and_agent_id_match_a_hand_computation():
+    f = fe.triangle(3)
+    lay = fe.ObservationLayout(f, k_obstacles=2, sensing_range=1.6, k_vehicles=3, agent_id=True)
+    base = fe.ObservationLayout(f, k_obstacles=2, sensing_range=1.6)
+    rng = np.random.default_rng(5)
+    B, N, m = 3, f.n_vehicles, 2
+    p = f.offsets + rng.normal(scale=0.3, size=(B, N, 2))
+    v, p_d = rng.normal(size=(B, N, 2)), f.offsets + rng.normal(size=(B, 1, 2))
+    v_d = np.broadcast_to(rng.normal(size=(B, 1, 2)), (B, N, 2))
+    obs_p, obs_v = rng.uniform(-3, 3, size=(B, 2, 2)), rng.normal(size=(B, 2, 2))
+    obs_r, present = rng.uniform(0.2, 1.0, size=(B, 2)), np.ones((B, 2), bool)
+    got = lay.build(p, v, p_d, v_d, obs_p, obs_v, obs_r, present)
+    assert got.shape == (B, N, lay.dim) and len(lay.names()) == lay.dim
+    assert lay.dim == base.dim + 3 * (2 * m + 1) + N
+    np.testing.assert_array_equal(got[..., :base.dim], base.build(p, v, p_d, v_d, obs_p, obs_v, obs_r, present))
+    names = lay.names()
+    for b in range(B):
+        for i in range(N):
+            others = sorted((np.linalg.norm(p[b, j] - p[b, i]), j) for j in range(N) if j != i)
+            seen = [j for d, j in others if d <= 1.6]
+            for slot in range(3):
+                at = names.index(f"vehicle_{slot}.rel_position.x")
+                cell = got[b, i, at:at + 2 * m + 1]
+                if slot < len(seen):
+                    j = seen[slot]
+                    want = np.r_[p[b, j] - p[b, i], v[b, j] - v[b, i], 1.0]
+                else:
+                    want = np.zeros(2 * m + 1)
+                np.testing.assert_allclose(cell, want, rtol=1e-6, atol=1e-6)
+            at = names.index("agent_id.0")
+            np.testing.assert_array_equal(got[b, i, at:at + N], np.eye(N)[i])
+
+
+def test_a_shared_policy_tells_the_vehicles_apart_with_the_new_entries():
+    # at reset (no noise) vehicles 1, 3 and 7 of the thesis team see the same observation,
+    # though their neighbours lie in different directions; the nearest vehicles tell them apart
+    sc = fe.get_scenario("Formation-StaticObstacle-v0")
+    plain = fe.parallel_env(sc.id, reference_info=False)
+    obs, _ = plain.reset(seed=0)
+    a = [obs[f"vehicle_{i}"] for i in (1, 3, 7)]
+    assert np.array_equal(a[0], a[1]) and np.array_equal(a[1], a[2])
+    rich = fe.parallel_env(sc.id, reference_info=False, k_vehicles=3)
+    obs, _ = rich.reset(seed=0)
+    b = [obs[f"vehicle_{i}"] for i in (1, 3, 7)]
+    assert not np.array_equal(b[0], b[1]) and not np.array_equal(b[1], b[2]) and not np.array_equal(b[0], b[2])
+    assert rich.observation_space("vehicle_0").shape == (plain.observation_space("vehicle_0").shape[0] + 15,)

@@ -363,3 +363,24 @@ def test_residual_mode_wraps_any_reference():
     env.step(np.zeros((1, 20), np.float32))                   # a zero residual applies the CBF command
     want = fe.make_policy("nash-cbf", env.scenario)(state)
     np.testing.assert_allclose(env.step_infos["applied_action"], want, atol=1e-9)
+
+
+def test_a_run_with_nearest_vehicles_and_agent_id_is_evaluated_with_them(tmp_path):
+    from train.policies import TrainedPolicy
+
+    cfg = TrainConfig(scenario="Formation-MovingObstacle-v0", mode="shared", k_vehicles=2, agent_id=True,
+                      num_envs=2, total_steps=128, eval_every=128, checkpoint_every=128, eval_seeds=[10_000],
+                      algo_kwargs={"n_steps": 8, "batch_size": 32})
+    train(cfg, tmp_path / "run")
+    meta = json.loads((tmp_path / "run" / "meta.json").read_text())
+    assert meta["k_vehicles"] == 2 and meta["agent_id"] is True
+    sc = fe.get_scenario(cfg.scenario)
+    policy = TrainedPolicy(sc, tmp_path / "run" / "model.zip")
+    # the observations it rebuilds from the state are the adapter's, bit for bit
+    venv = FormationSB3VecEnv(sc.id, 1, mode="shared", seed=3, k_vehicles=2, agent_id=True)
+    obs = venv.reset()
+    s = policy.layout.unpack(venv._ep.state())
+    again = policy._obs_layout.build(s["p"], s["v"], s["p_d"], s["v_d"], s["obs_p"], s["obs_v"], s["obs_r"],
+                                     s["obs_present"]).reshape(sc.formation.n_vehicles, -1)
+    np.testing.assert_array_equal(again, obs)
+    assert fe.simulate(sc, policy, seed=0).u.shape[1:] == (sc.formation.n_vehicles, 2)

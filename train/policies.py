@@ -54,8 +54,9 @@ class TrainedPolicy(Policy):
             with path.with_name("vecnormalize.pkl").open("rb") as fh:
                 vn = pickle.load(fh)
             self._obs_rms, self._clip, self._eps = vn.obs_rms, vn.clip_obs, vn.epsilon
-        opt = EnvOptions()
-        self._obs_layout = ObservationLayout(scenario.formation, opt.k_obstacles, opt.sensing_range)
+        # the observation options it was trained with (runs of earlier releases: the defaults)
+        opt = EnvOptions(k_vehicles=self.meta.get("k_vehicles", 0), agent_id=self.meta.get("agent_id", False))
+        self._obs_layout = ObservationLayout.from_options(scenario.formation, opt)
         # a residual corrects the reference it was trained on, not the evaluated scenario's
         # default (which is a leader-only mode in two thesis scenarios)
         self._reference = self._trained_reference(scenario) if self.mode == "residual" else None

@@ -50,7 +50,7 @@ class RLlibPolicy(Policy):
         self.module.eval()
         self._torch = torch
         opt = EnvOptions()
-        self._obs_layout = ObservationLayout(scenario.formation, opt.k_obstacles, opt.sensing_range)
+        self._obs_layout = ObservationLayout.from_options(scenario.formation, opt)
         shape = getattr(self.module.observation_space, "shape", None)
         if shape != (self._obs_layout.dim,):
             raise InvalidArgumentError(f"{model_dir} was trained on observations of shape {shape}; "

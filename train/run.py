@@ -54,6 +54,9 @@ class TrainConfig:
     mode : {"joint", "residual", "shared"}
     observation : {"local", "state"}
         What a joint or residual policy observes (see :mod:`train.adapters`).
+    k_vehicles, agent_id : int, bool
+        Local observations with the nearest other vehicles and a one-hot of the vehicle's
+        index (:class:`formation_env.EnvOptions`; off by default).
     reward : {"cost", "log_cost"}
         Training reward (see :mod:`train.adapters`); the held-out evaluation scores the game cost.
     scenario : str
@@ -86,6 +89,8 @@ class TrainConfig:
     algo: str = "ppo"
     mode: str = "joint"
     observation: str = "local"
+    k_vehicles: int = 0
+    agent_id: bool = False
     reward: str = "cost"
     scenario: str = "Formation-RandomObstacles-v0"
     num_envs: int = 16
@@ -112,6 +117,8 @@ class TrainConfig:
             integer(name, getattr(self, name), low=1)
         integer("seed", self.seed, low=0)
         integer("bc_samples", self.bc_samples, low=0)
+        integer("k_vehicles", self.k_vehicles, low=0)
+        flag("agent_id", self.agent_id)
         if not isinstance(self.eval_seeds, list) or not self.eval_seeds:
             raise ArgumentTypeError(f"eval_seeds must be a non-empty list of ints >= 0, got {self.eval_seeds!r}")
         for k, s in enumerate(self.eval_seeds):
@@ -161,7 +168,8 @@ def collision_penalty(cfg: TrainConfig) -> float:
 def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, reference_info: bool = False):
     return FormationSB3VecEnv(cfg.scenario, num_envs, mode=cfg.mode, residual_scale=cfg.residual_scale,
                               seed=seed, reset_seeds=reset_seeds, observation=cfg.observation, reward=cfg.reward,
-                              collision_penalty=collision_penalty(cfg),
+                              collision_penalty=collision_penalty(cfg), k_vehicles=cfg.k_vehicles,
+                              agent_id=cfg.agent_id,
                               reference_info=reference_info or cfg.mode == "residual")
 
 
@@ -336,7 +344,7 @@ rollout is dropped).
             "residual_scale": cfg.residual_scale, "normalize": cfg.normalize, "steps": int(model.num_timesteps),
             "reference": getattr(venv.unwrapped.reference, "name", None),
             "reference_avoid": venv.unwrapped.reference_avoid,
-            "seed": cfg.seed}
+            "seed": cfg.seed, "k_vehicles": cfg.k_vehicles, "agent_id": cfg.agent_id}
     write_atomic(out / "meta.json", json.dumps(meta, indent=1) + "\n")
     return model
 

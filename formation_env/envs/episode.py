@@ -63,7 +63,7 @@ class Episodes:
             raise InvalidArgumentError(f"scenario {self.scenario.id!r} has reference_policy "
                                        f"{self.scenario.reference_policy!r}: {exc}") from None
         self.core = BatchCore(self.scenario, num_envs, max_episode_steps=options.max_episode_steps)
-        self.obs_layout = ObservationLayout(self.scenario.formation, options.k_obstacles, options.sensing_range)
+        self.obs_layout = ObservationLayout.from_options(self.scenario.formation, options)
         self.with_reference = bool(options.reference_info or need_reference)
         #: the reference controller (a Policy) the infos and residual actions use, or None
         self.reference = build_reference(self.scenario, options) if self.with_reference else None
@@ -86,7 +86,7 @@ class Episodes:
         """Every vehicle's local observation, (B, N, obs_dim) float32."""
         c = self.core
         _, ov, pres = c.obstacles()
-        return self.obs_layout.from_geometry(c.geometry(), c.v, ov, c.obs_radius, pres, c.surfaces())
+        return self.obs_layout.from_geometry(c.geometry(), c.v, ov, c.obs_radius, pres, c.surfaces(), p=c.p)
 
     # ------------------------------------------------------------------ transitions
     def reset(self, rows=None, seeds=None, rngs=None) -> None:

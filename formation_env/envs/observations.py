@@ -18,14 +18,24 @@ entries            size        meaning
                                [m], mask (1 = an obstacle)
 ``tracking``       2m          leader only (zeros for the others): ``p_0 - p_ref``, ``v_0 - v_ref``
 ``is_leader``      1           1 for the leader, else 0
+``vehicles``       kv (2m+1)   only with ``k_vehicles = kv > 0``: the kv nearest other vehicles
+                               whose centre is within the sensing range, nearest first
+                               (zero-padded): relative position ``p_j - p_i`` [m], relative
+                               velocity ``v_j - v_i`` [m/s], mask (1 = a vehicle)
+``agent_id``       N           only with ``agent_id``: one-hot of the vehicle's index
 =================  ==========  ================================================================
+
+The last two are off by default. A policy shared by every vehicle sees, without them, the same
+observation for two vehicles whose errors and obstacles agree, though their neighbours lie in
+different directions; the nearest vehicles are also what the pair constraints of the reference
+see.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .._validate import integer, positive
+from .._validate import flag, integer, positive
 from ..sim.formation import Formation
 from ..sim.geometry import Geometry, geometry, surface_distances
 
@@ -39,13 +49,20 @@ class ObservationLayout:
     k_obstacles : int
         Obstacle slots per observation.
     sensing_range : float
-        Largest surface distance [m] at which an obstacle is seen.
+        Largest surface distance [m] at which an obstacle is seen (centre distance for vehicles).
+    k_vehicles : int
+        Slots of nearest other vehicles per observation (0: none).
+    agent_id : bool
+        Append a one-hot of the vehicle's index.
     """
 
-    def __init__(self, formation: Formation, k_obstacles: int = 3, sensing_range: float = 5.0) -> None:
+    def __init__(self, formation: Formation, k_obstacles: int = 3, sensing_range: float = 5.0,
+                 k_vehicles: int = 0, agent_id: bool = False) -> None:
         self.formation = formation
         self.k = integer("k_obstacles", k_obstacles, low=0)
         self.sensing_range = positive("sensing_range", sensing_range)
+        self.kv = integer("k_vehicles", k_vehicles, low=0)
+        self.agent_id = flag("agent_id", agent_id)
         N, self.m = formation.n_vehicles, formation.dim
         self._nbrs = [formation.neighbours(i) for i in range(N)]
         self.D = max((len(n) for n in self._nbrs), default=0)
@@ -93,11 +110,17 @@ class ObservationLayout:
             self._indices[kk] = (np.array(a_all), np.array(b_all))
         return self._indices[kk]
 
+    @classmethod
+    def from_options(cls, formation: Formation, options) -> ObservationLayout:
+        """The layout an :class:`~formation_env.EnvOptions` asks for."""
+        return cls(formation, options.k_obstacles, options.sensing_range, options.k_vehicles, options.agent_id)
+
     @property
     def dim(self) -> int:
         """Length of one observation."""
         m = self.m
-        return 3 * m + self.D * (2 * m + 1) + self.k * (2 * m + 2) + 2 * m + 1
+        base = 3 * m + self.D * (2 * m + 1) + self.k * (2 * m + 2) + 2 * m + 1
+        return base + self.kv * (2 * m + 1) + (self.formation.n_vehicles if self.agent_id else 0)
 
     def names(self) -> list[str]:
         """A name for every entry, e.g. ``"neighbour_2.rel_velocity.y"``."""
@@ -111,7 +134,13 @@ class ObservationLayout:
             out += [f"obstacle_{j}.rel_position.{a}" for a in ax] + [f"obstacle_{j}.rel_velocity.{a}" for a in ax]
             out += [f"obstacle_{j}.radius", f"obstacle_{j}.mask"]
         out += [f"tracking.position.{a}" for a in ax] + [f"tracking.velocity.{a}" for a in ax]
-        return out + ["is_leader"]
+        out.append("is_leader")
+        for j in range(self.kv):
+            out += [f"vehicle_{j}.rel_position.{a}" for a in ax] + [f"vehicle_{j}.rel_velocity.{a}" for a in ax]
+            out.append(f"vehicle_{j}.mask")
+        if self.agent_id:
+            out += [f"agent_id.{i}" for i in range(self.formation.n_vehicles)]
+        return out
 
     def build(self, p, v, p_d, v_d, obs_p, obs_v, obs_r, obs_present) -> np.ndarray:
         """Observations (B, N, dim) float32 from the arrays of :class:`~formation_env.sim.core.BatchCore`.
@@ -119,14 +148,46 @@ class ObservationLayout:
         ``p_d`` and ``v_d`` are the slots of one reference, as the core's: ``p_d = p_ref + o``
         and one ``v_d`` for every vehicle, so that neighbour terms are differences of errors.
         """
-        return self.from_geometry(geometry(p, v, p_d, v_d, obs_p), v, obs_v, obs_r, obs_present)
+        return self.from_geometry(geometry(p, v, p_d, v_d, obs_p), v, obs_v, obs_r, obs_present, p=p)
 
-    def from_geometry(self, g: Geometry, v, obs_v, obs_r, obs_present, surface=None) -> np.ndarray:
+    def from_geometry(self, g: Geometry, v, obs_v, obs_r, obs_present, surface=None, p=None) -> np.ndarray:
         """:meth:`build` from a state's :class:`~formation_env.sim.geometry.Geometry` (computed once per step).
 
         ``surface``: the vehicles' distances to the obstacles' surfaces, ``inf`` where absent,
         (B, N, K), as :meth:`~formation_env.sim.core.BatchCore.surfaces` gives; computed if None.
+        ``p``: the positions (B, N, m), needed with ``k_vehicles``.
         """
+        base = self._base(g, v, obs_v, obs_r, obs_present, surface)
+        if not (self.kv or self.agent_id):
+            return base
+        if self.kv and p is None:
+            raise ValueError("k_vehicles needs the positions: pass p")
+        return np.concatenate([base] + self._extras(p, v), axis=2)
+
+    def _extras(self, p, v) -> list[np.ndarray]:
+        """The nearest vehicles' and the agent-id entries, (B, N, ...) float32 each."""
+        B, N, m = p.shape
+        out = []
+        if self.kv:
+            rel = p[:, None, :, :] - p[:, :, None, :]                   # rel[b, i, j] = p_j - p_i
+            dist = np.linalg.norm(rel, axis=-1)
+            dist[:, np.arange(N), np.arange(N)] = np.inf
+            dist = np.where(dist <= self.sensing_range, dist, np.inf)
+            take = min(self.kv, N - 1)
+            order = np.argsort(dist, axis=2, kind="stable")[:, :, :take]
+            bi, ni = np.arange(B)[:, None, None], np.arange(N)[None, :, None]
+            seen = np.isfinite(dist[bi, ni, order])[..., None]
+            slots = np.zeros((B, N, self.kv, 2 * m + 1))
+            slots[:, :, :take, :m] = np.where(seen, rel[bi, ni, order], 0.0)
+            slots[:, :, :take, m:2 * m] = np.where(seen, v[bi, order] - v[:, :, None, :], 0.0)
+            slots[:, :, :take, 2 * m] = seen[..., 0]
+            out.append(slots.reshape(B, N, -1).astype(np.float32))
+        if self.agent_id:
+            out.append(np.broadcast_to(np.eye(N, dtype=np.float32), (B, N, N)))
+        return out
+
+    def _base(self, g: Geometry, v, obs_v, obs_r, obs_present, surface) -> np.ndarray:
+        """The entries every layout has (through ``is_leader``)."""
         B, N, m2 = g.err.shape
         m, K = m2 // 2, obs_v.shape[1]
         kk, w = min(self.k, K), m2 + 2

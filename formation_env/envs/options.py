@@ -27,6 +27,11 @@ class EnvOptions:
         Obstacle slots in each local observation.
     sensing_range : float
         Largest surface distance [m] at which a vehicle sees an obstacle.
+    k_vehicles : int
+        Nearest other vehicles in each local observation (relative position and velocity,
+        within ``sensing_range`` of the centre); 0 (default) for none.
+    agent_id : bool
+        Append a one-hot of the vehicle's index to each local observation.
     reference_info : bool
         Put the reference controller's action in the infos (costs one controller call per
         step; turn off for speed when nothing reads it).
@@ -45,13 +50,15 @@ class EnvOptions:
     collision_penalty: float = 1.0
     k_obstacles: int = 3
     sensing_range: float = 5.0
+    k_vehicles: int = 0
+    agent_id: bool = False
     reference_info: bool = True
     reference: Policy | str | None = None
     reference_avoid: str | None = None
     max_episode_steps: int | None = None
 
     def __post_init__(self) -> None:
-        for name in ("terminate_on_collision", "reference_info"):
+        for name in ("terminate_on_collision", "reference_info", "agent_id"):
             flag(name, getattr(self, name))
         positive("collision_penalty", self.collision_penalty, allow_zero=True)
         if self.reference_avoid is not None and self.reference_avoid not in AVOID_MODES:
