@@ -384,3 +384,26 @@ def test_a_run_with_nearest_vehicles_and_agent_id_is_evaluated_with_them(tmp_pat
                                      s["obs_present"]).reshape(sc.formation.n_vehicles, -1)
     np.testing.assert_array_equal(again, obs)
     assert fe.simulate(sc, policy, seed=0).u.shape[1:] == (sc.formation.n_vehicles, 2)
+
+
+def test_desynchronised_copies_end_their_first_episodes_apart_as_truncations():
+    sid = "Formation-MovingObstacle-v0"
+    env = FormationSB3VecEnv(sid, 6, mode="joint", seed=4, desync_starts=True)
+    env.reset()
+    S = env._ep.core.max_episode_steps
+    first_end, actions = {}, np.zeros((6, env.action_space.shape[0]), np.float32)
+    for k in range(1, S + 1):
+        env.step_async(actions)
+        _, _, dones, infos = env.step_wait()
+        for r in np.flatnonzero(dones):
+            first_end.setdefault(int(r), (k, infos[r]["TimeLimit.truncated"]))
+    assert len(first_end) == 6 and all(trunc for _, trunc in first_end.values())
+    ends = sorted(k for k, _ in first_end.values())
+    assert len(set(ends)) > 1 and ends[0] < S                 # not in lockstep
+    assert not env._first.any()                               # later episodes run whole
+    # the same seed staggers the same way; held-out episodes are never cut
+    again = FormationSB3VecEnv(sid, 6, mode="joint", seed=4, desync_starts=True)
+    again.reset()
+    np.testing.assert_array_equal(again._cut, env._cut)
+    with pytest.raises(fe.InvalidArgumentError, match="held-out"):
+        FormationSB3VecEnv(sid, 2, mode="joint", reset_seeds=[1, 2], desync_starts=True)

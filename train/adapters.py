@@ -24,6 +24,12 @@ of ``-c``: the same order of preference step by step, but a team that drifts awa
 with the square of the error) no longer swamps the return's scale. The evaluation suite
 always scores the game's own cost.
 
+With ``desync_starts`` (what ``train.run`` trains with), the first episode of each copy is
+truncated after a number of steps drawn uniformly from 1 to the episode length (a truncation,
+so its value is bootstrapped), and the copies run staggered from then on instead of all
+starting, meeting each obstacle and ending together. Held-out evaluation (``reset_seeds``)
+runs whole episodes.
+
 Episodes end for the whole team; SB3's convention follows: a finished copy is reset in the
 same step, its last observation in ``infos[i]["terminal_observation"]`` and
 ``infos[i]["TimeLimit.truncated"]`` set on truncation. Copy r's first episode is seeded
@@ -65,13 +71,16 @@ class FormationSB3VecEnv(VecEnv):
         The training reward (see the module docstring).
     reset_seeds : list of int, optional
         Seeds every ``reset()`` uses for the copies (one per copy).
+    desync_starts : bool
+        Truncate each copy's first episode at a random length (see the module docstring);
+        not with ``reset_seeds``.
     **options
         :class:`~formation_env.EnvOptions` (``collision_penalty``, ...).
     """
 
     def __init__(self, scenario, num_envs: int = 8, *, mode: str = "joint", residual_scale: float = 2.0,
                  seed: int = 0, reset_seeds=None, observation: str = "local", reward: str = "cost",
-                 **options) -> None:
+                 desync_starts: bool = False, **options) -> None:
         if mode not in MODES:
             raise InvalidArgumentError(f"mode must be one of {MODES}, got {mode!r}")
         if observation not in OBSERVATIONS or (mode == "shared" and observation != "local"):
@@ -103,6 +112,12 @@ class FormationSB3VecEnv(VecEnv):
                          spaces.Box(-1.0, 1.0, (act_dim,), np.float32))
         self._actions: np.ndarray | None = None
         self._started = False
+        if desync_starts and reset_seeds is not None:
+            raise InvalidArgumentError("desync_starts staggers training copies; held-out episodes (reset_seeds) run "
+                                       "whole")
+        self.desync_starts = bool(desync_starts)
+        self._first = np.zeros(self.B, bool)            # rows still in their shortened first episode
+        self._cut = np.full(self.B, self._ep.core.max_episode_steps)
 
     # ------------------------------------------------------------------ VecEnv API
     def reset(self):
@@ -110,6 +125,10 @@ class FormationSB3VecEnv(VecEnv):
         self._ep.reset(seeds=seeds)
         self._started = True
         self._reset_seeds()
+        if self.desync_starts:           # a stream of its own: the episodes' generators are untouched
+            rng = np.random.default_rng([self.seed_base, 0xDE5C])
+            self._cut = rng.integers(1, self._ep.core.max_episode_steps + 1, size=self.B)
+            self._first[:] = True
         return self._observe()
 
     def step_async(self, actions) -> None:
@@ -121,6 +140,8 @@ class FormationSB3VecEnv(VecEnv):
         a = self._actions.reshape(self.B, self.N, self.m).astype(np.float64) * self.scale
         self._actions = None
         rewards, terminated, truncated = self._ep.step(a, residual=self.mode == "residual")
+        if self._first.any():
+            truncated = truncated | (self._first & (self._ep.core.steps >= self._cut) & ~terminated)
         #: the core's infos and rewards of this step, (B, N, ...), before finished copies are reset
         self.step_infos, self.step_rewards = self._ep.infos, rewards
         rewards = training_reward(rewards, self.reward)
@@ -135,6 +156,7 @@ class FormationSB3VecEnv(VecEnv):
                     infos[k]["terminal_observation"] = obs[k].copy()
                     infos[k]["TimeLimit.truncated"] = bool(truncated[r] and not terminated[r])
             self._ep.reset(rows)                  # SB3: reset in the same step
+            self._first[rows] = False
             fresh = self._observe()
             idx = np.concatenate([np.arange(r * n_per, (r + 1) * n_per) for r in rows])
             obs[idx] = fresh[idx]
@@ -171,11 +193,14 @@ class FormationSB3VecEnv(VecEnv):
     def get_state(self) -> dict:
         """Where every copy is (the batched core, its random generators, the reference's memory):
         what a checkpoint keeps so that a resume continues the same episodes (:mod:`train.resume_state`)."""
-        return {"episodes": self._ep, "started": self._started, "seeds": list(self._seeds)}
+        return {"episodes": self._ep, "started": self._started, "seeds": list(self._seeds),
+                "first": self._first.copy(), "cut": self._cut.copy()}
 
     def set_state(self, state: dict) -> None:
         """Continue from a :meth:`get_state` of an env made with the same arguments."""
         self._ep, self._started, self._seeds = state["episodes"], state["started"], list(state["seeds"])
+        if "first" in state:              # checkpoints before desync_starts: all copies in step
+            self._first, self._cut = state["first"].copy(), state["cut"].copy()
         self.scenario = self._ep.scenario
 
     # ------------------------------------------------------------------ helpers

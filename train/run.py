@@ -54,6 +54,9 @@ class TrainConfig:
     mode : {"joint", "residual", "shared"}
     observation : {"local", "state"}
         What a joint or residual policy observes (see :mod:`train.adapters`).
+    desync_starts : bool
+        Stagger the training copies: each one's first episode is truncated at a random length
+        (:mod:`train.adapters`), so they do not all meet each obstacle at the same time.
     k_vehicles, agent_id : int, bool
         Local observations with the nearest other vehicles and a one-hot of the vehicle's
         index (:class:`formation_env.EnvOptions`; off by default).
@@ -91,6 +94,7 @@ class TrainConfig:
     observation: str = "local"
     k_vehicles: int = 0
     agent_id: bool = False
+    desync_starts: bool = True
     reward: str = "cost"
     scenario: str = "Formation-RandomObstacles-v0"
     num_envs: int = 16
@@ -119,6 +123,7 @@ class TrainConfig:
         integer("bc_samples", self.bc_samples, low=0)
         integer("k_vehicles", self.k_vehicles, low=0)
         flag("agent_id", self.agent_id)
+        flag("desync_starts", self.desync_starts)
         if not isinstance(self.eval_seeds, list) or not self.eval_seeds:
             raise ArgumentTypeError(f"eval_seeds must be a non-empty list of ints >= 0, got {self.eval_seeds!r}")
         for k, s in enumerate(self.eval_seeds):
@@ -169,7 +174,7 @@ def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, re
     return FormationSB3VecEnv(cfg.scenario, num_envs, mode=cfg.mode, residual_scale=cfg.residual_scale,
                               seed=seed, reset_seeds=reset_seeds, observation=cfg.observation, reward=cfg.reward,
                               collision_penalty=collision_penalty(cfg), k_vehicles=cfg.k_vehicles,
-                              agent_id=cfg.agent_id,
+                              agent_id=cfg.agent_id, desync_starts=cfg.desync_starts and reset_seeds is None,
                               reference_info=reference_info or cfg.mode == "residual")
 
 
