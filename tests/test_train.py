@@ -407,3 +407,40 @@ def test_desynchronised_copies_end_their_first_episodes_apart_as_truncations():
     np.testing.assert_array_equal(again._cut, env._cut)
     with pytest.raises(fe.InvalidArgumentError, match="held-out"):
         FormationSB3VecEnv(sid, 2, mode="joint", reset_seeds=[1, 2], desync_starts=True)
+
+
+def test_the_residual_sees_the_reference_and_pays_for_its_size(tmp_path):
+    from train.policies import TrainedPolicy
+
+    sid = "Formation-MovingObstacle-v0"
+    free = FormationSB3VecEnv(sid, 2, mode="residual", seed=1)
+    paid = FormationSB3VecEnv(sid, 2, mode="residual", seed=1, residual_cost=1.0)
+    o1, o2 = free.reset(), paid.reset()
+    N, m, u_max, dt = free.N, free.m, free.scenario.u_max, free.scenario.dt
+    np.testing.assert_array_equal(o1[:, -N * m:],
+                                  (free._ep.infos["reference_action"] / u_max).reshape(2, -1).astype(np.float32))
+    act = np.random.default_rng(0).uniform(-1, 1, (2, N * m)).astype(np.float32)
+    free.step_async(act)
+    paid.step_async(act)
+    r1, r2 = free.step_wait()[1], paid.step_wait()[1]
+    delta = act.reshape(2, N, m).astype(np.float64) * free.scale
+    np.testing.assert_allclose(r1 - r2, dt * np.sum(delta ** 2, axis=(1, 2)), rtol=1e-5)
+    np.testing.assert_array_equal(free.step_rewards, paid.step_rewards)      # the game's, for the scores
+
+    cfg = TrainConfig(scenario=sid, mode="residual", num_envs=2, total_steps=64, eval_every=64, checkpoint_every=64,
+                      eval_seeds=[10_000], algo_kwargs={"n_steps": 32, "batch_size": 64})
+    train(cfg, tmp_path / "run")
+    sc = fe.get_scenario(sid)
+    trained = TrainedPolicy(sc, tmp_path / "run" / "model.zip")
+    untrained = TrainedPolicy(sc, tmp_path / "run" / "untrained" / "model.zip")
+    assert json.loads((tmp_path / "run" / "untrained" / "meta.json").read_text())["steps"] == 0
+    a, b = fe.simulate(sc, trained, seed=0), fe.simulate(sc, untrained, seed=0)
+    assert not np.array_equal(a.u, b.u)                        # one update apart
+    # what it rebuilds from the state is the adapter's observation, bit for bit
+    venv = FormationSB3VecEnv(sid, 1, mode="residual", seed=3)
+    obs = venv.reset()
+    s = trained.layout.unpack(venv._ep.state())
+    local = trained._obs_layout.build(s["p"], s["v"], s["p_d"], s["v_d"], s["obs_p"], s["obs_v"], s["obs_r"],
+                                      s["obs_present"]).reshape(1, -1)
+    ref = fe.make_policy(sc.reference_policy, sc).act(venv._ep.state()).u
+    np.testing.assert_array_equal(np.concatenate([local, (ref / sc.u_max).reshape(1, -1).astype(np.float32)], 1), obs)

@@ -11,7 +11,10 @@ Modes
     state (:mod:`formation_env.sim.state`) of the Gymnasium env, with absolute positions and time.
 ``residual``
     As ``joint``, but the action (times ``residual_scale`` m/s^2) is added to the reference
-    controller's command; the sum is limited to ±u_max (the actuator bound).
+    controller's command; the sum is limited to ±u_max (the actuator bound). The observation
+    ends with the reference's command of the state (every vehicle's, divided by u_max), and
+    each vehicle's reward pays ``residual_cost · dt · |δ_i|²`` for its residual δ_i [m/s^2]
+    on top of the game's cost (the held-out scores and ``step_rewards`` do not).
 ``shared``
     Parameter sharing: one sub-env per vehicle of every copy (B N of them), each observing
     its local observation (:mod:`formation_env.envs.observations`), acting with its own
@@ -52,6 +55,11 @@ MODES = ("joint", "residual", "shared")
 OBSERVATIONS = ("local", "state")
 
 
+def reference_features(u_ref: np.ndarray, u_max: float) -> np.ndarray:
+    """What a residual policy observes of the reference: its commands (B, N, m) / u_max, flat float32."""
+    return (u_ref / u_max).reshape(u_ref.shape[0], -1).astype(np.float32)
+
+
 class FormationSB3VecEnv(VecEnv):
     """B copies of a scenario as an SB3 ``VecEnv`` (see the module docstring).
 
@@ -74,13 +82,15 @@ class FormationSB3VecEnv(VecEnv):
     desync_starts : bool
         Truncate each copy's first episode at a random length (see the module docstring);
         not with ``reset_seeds``.
+    residual_cost : float
+        Residual mode: the weight of the residual's size in the training reward (see ``residual``).
     **options
         :class:`~formation_env.EnvOptions` (``collision_penalty``, ...).
     """
 
     def __init__(self, scenario, num_envs: int = 8, *, mode: str = "joint", residual_scale: float = 2.0,
                  seed: int = 0, reset_seeds=None, observation: str = "local", reward: str = "cost",
-                 desync_starts: bool = False, **options) -> None:
+                 desync_starts: bool = False, residual_cost: float = 0.0, **options) -> None:
         if mode not in MODES:
             raise InvalidArgumentError(f"mode must be one of {MODES}, got {mode!r}")
         if observation not in OBSERVATIONS or (mode == "shared" and observation != "local"):
@@ -107,6 +117,7 @@ class FormationSB3VecEnv(VecEnv):
             obs_dim, act_dim, n = self._ep.obs_layout.dim, self.m, self.B * self.N
         else:
             obs_dim = self._ep.core.layout.dim if observation == "state" else self.N * self._ep.obs_layout.dim
+            obs_dim += self.N * self.m if mode == "residual" else 0          # the reference's command
             act_dim, n = self.N * self.m, self.B
         super().__init__(n, spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32),
                          spaces.Box(-1.0, 1.0, (act_dim,), np.float32))
@@ -116,6 +127,9 @@ class FormationSB3VecEnv(VecEnv):
             raise InvalidArgumentError("desync_starts staggers training copies; held-out episodes (reset_seeds) run "
                                        "whole")
         self.desync_starts = bool(desync_starts)
+        if not residual_cost >= 0:
+            raise InvalidArgumentError(f"residual_cost must be >= 0, got {residual_cost!r}")
+        self.residual_cost = float(residual_cost)
         self._first = np.zeros(self.B, bool)            # rows still in their shortened first episode
         self._cut = np.full(self.B, self._ep.core.max_episode_steps)
 
@@ -144,6 +158,8 @@ class FormationSB3VecEnv(VecEnv):
             truncated = truncated | (self._first & (self._ep.core.steps >= self._cut) & ~terminated)
         #: the core's infos and rewards of this step, (B, N, ...), before finished copies are reset
         self.step_infos, self.step_rewards = self._ep.infos, rewards
+        if self.mode == "residual" and self.residual_cost:
+            rewards = rewards - self.residual_cost * self.scenario.dt * np.sum(a * a, axis=-1)
         rewards = training_reward(rewards, self.reward)
         obs = self._observe()
         done = terminated | truncated
@@ -245,6 +261,11 @@ class FormationSB3VecEnv(VecEnv):
 
     def _observe(self) -> np.ndarray:
         if self.observation == "state":
-            return self._ep.state().astype(np.float32)
-        return self._ep.local_observations().reshape(self.num_envs, -1)
+            obs = self._ep.state().astype(np.float32)
+        else:
+            obs = self._ep.local_observations().reshape(self.num_envs, -1)
+        if self.mode == "residual":
+            return np.concatenate([obs, reference_features(self._ep.infos["reference_action"], self.scenario.u_max)],
+                                  axis=1)
+        return obs
 

@@ -28,6 +28,8 @@ from formation_env import (
     register_policy,
 )
 
+from .adapters import reference_features
+
 
 class TrainedPolicy(Policy):
     """A stable-baselines3 model of :mod:`train.run` acting on the global state.
@@ -63,6 +65,8 @@ class TrainedPolicy(Policy):
         self.observation = self.meta.get("observation", "state")
         want = {"shared": self._obs_layout.dim, "local": self.layout.n * self._obs_layout.dim,
                 "state": self.layout.dim}["shared" if self.mode == "shared" else self.observation]
+        if self.mode == "residual" and self.meta.get("sees_reference", False):
+            want += self.layout.n * self.layout.m
         if self.model.observation_space.shape != (want,):
             raise ValueError(f"{path} was trained on observations of shape {self.model.observation_space.shape}; "
                              f"{scenario.id} gives ({want},)")
@@ -96,11 +100,14 @@ class TrainedPolicy(Policy):
             s = self.layout.unpack(states)
             obs = self._obs_layout.build(s["p"], s["v"], s["p_d"], s["v_d"], s["obs_p"], s["obs_v"], s["obs_r"],
                                          s["obs_present"]).reshape(B * N if self.mode == "shared" else B, -1)
-        act, _ = self.model.predict(self._normalize(obs), deterministic=True)
-        act = np.clip(np.asarray(act, dtype=float).reshape(B, N, m), -1.0, 1.0)   # the model's action space
         lim = self.scenario.u_max
         if self.mode == "residual":
             nominal = self._reference.act(states).u
+            if self.meta.get("sees_reference", False):       # runs of earlier releases did not
+                obs = np.concatenate([obs, reference_features(nominal, lim)], axis=1)
+        act, _ = self.model.predict(self._normalize(obs), deterministic=True)
+        act = np.clip(np.asarray(act, dtype=float).reshape(B, N, m), -1.0, 1.0)   # the model's action space
+        if self.mode == "residual":
             u = np.clip(nominal + self.meta["residual_scale"] * act, -lim, lim)
         else:
             nominal = u = lim * act

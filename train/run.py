@@ -22,6 +22,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
+import shutil
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,6 +82,10 @@ class TrainConfig:
         Refuse to train unless, under this reward and penalty, the reference beats the
         ``zero`` and ``nash`` floors on the training distribution (:mod:`train.objective`;
         the check is written to ``objective.json`` either way).
+    residual_cost : float
+        Residual mode: what the residual's size costs in the training reward,
+        ``residual_cost · dt · |δ_i|²`` per vehicle (the game's own form of effort, weight 1 by
+        default), so that the learner corrects the reference only where that pays.
     residual_scale : float
     normalize : bool
         VecNormalize on observations and rewards.
@@ -105,6 +111,7 @@ class TrainConfig:
     checkpoint_every: int = 50_000
     collision_penalty: float | None = None
     check_objective: bool = True
+    residual_cost: float = 1.0
     residual_scale: float = 2.0
     normalize: bool = True
     bc_samples: int = 0
@@ -131,6 +138,7 @@ class TrainConfig:
         if self.collision_penalty is not None:
             positive("collision_penalty", self.collision_penalty, allow_zero=True)
         positive("residual_scale", self.residual_scale)
+        positive("residual_cost", self.residual_cost, allow_zero=True)
         flag("normalize", self.normalize)
         flag("check_objective", self.check_objective)
         if not isinstance(self.algo_kwargs, dict):
@@ -175,7 +183,24 @@ def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, re
                               seed=seed, reset_seeds=reset_seeds, observation=cfg.observation, reward=cfg.reward,
                               collision_penalty=collision_penalty(cfg), k_vehicles=cfg.k_vehicles,
                               agent_id=cfg.agent_id, desync_starts=cfg.desync_starts and reset_seeds is None,
+                              residual_cost=cfg.residual_cost,
                               reference_info=reference_info or cfg.mode == "residual")
+
+
+def _save_untrained(model, normalize, folder: Path) -> None:
+    """The policy before any update (and VecNormalize's initial statistics): the run's floor.
+
+    ``untrained/model.zip`` evaluates like ``model.zip`` once the run has finished (its
+    ``meta.json`` is written then): for a residual run, the residual the learner started from.
+    """
+    tmp = folder.with_name(f".tmp_{folder.name}_{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    model.save(str(tmp / "model.zip"))
+    if normalize is not None:
+        normalize.save(str(tmp / "vecnormalize.pkl"))
+    shutil.rmtree(folder, ignore_errors=True)        # a start that failed after writing it
+    tmp.rename(folder)                               # whole or not at all
 
 
 def checkpoints(folder: Path) -> list[tuple[int, Path]]:
@@ -311,6 +336,7 @@ rollout is dropped).
         env = VecNormalize(venv, gamma=cfg.algo_kwargs.get("gamma", 0.99)) if cfg.normalize else venv
         model = Algo("MlpPolicy", env, seed=cfg.seed, device="cpu", tensorboard_log=str(out / "tb"),
                      **cfg.algo_kwargs)
+        _save_untrained(model, env if cfg.normalize else None, out / "untrained")
         if cfg.bc_samples:
             obs, act = bc.collect(env, cfg.bc_samples, progress=progress)
             losses = bc.clone(model, obs, act, epochs=cfg.bc_epochs, seed=cfg.seed, progress=progress)
@@ -349,8 +375,11 @@ rollout is dropped).
             "residual_scale": cfg.residual_scale, "normalize": cfg.normalize, "steps": int(model.num_timesteps),
             "reference": getattr(venv.unwrapped.reference, "name", None),
             "reference_avoid": venv.unwrapped.reference_avoid,
-            "seed": cfg.seed, "k_vehicles": cfg.k_vehicles, "agent_id": cfg.agent_id}
+            "seed": cfg.seed, "k_vehicles": cfg.k_vehicles, "agent_id": cfg.agent_id,
+            "sees_reference": cfg.mode == "residual", "residual_cost": cfg.residual_cost}
     write_atomic(out / "meta.json", json.dumps(meta, indent=1) + "\n")
+    if (out / "untrained" / "model.zip").exists():   # the same run before its first update
+        write_atomic(out / "untrained" / "meta.json", json.dumps({**meta, "steps": 0}, indent=1) + "\n")
     return model
 
 
