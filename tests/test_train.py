@@ -416,6 +416,7 @@ def test_the_residual_sees_the_reference_and_pays_for_its_size(tmp_path):
     free = FormationSB3VecEnv(sid, 2, mode="residual", seed=1)
     paid = FormationSB3VecEnv(sid, 2, mode="residual", seed=1, residual_cost=1.0)
     o1, o2 = free.reset(), paid.reset()
+    np.testing.assert_array_equal(o1, o2)                     # the cost changes rewards, not observations
     N, m, u_max, dt = free.N, free.m, free.scenario.u_max, free.scenario.dt
     np.testing.assert_array_equal(o1[:, -N * m:],
                                   (free._ep.infos["reference_action"] / u_max).reshape(2, -1).astype(np.float32))
