@@ -144,8 +144,9 @@ reward is the sum over vehicles (the per-vehicle rewards are in `info["vehicle_r
 
 ## Infos
 
-Per vehicle: `reference_action` (the reference controller's action for the state returned),
-`reference_safety_active` (whether its safety layer changed that action), `cost_formation`, `cost_tracking`, `cost_control` (the step's terms, × dt),
+Per vehicle: `reference_action` (the reference controller's action for the state returned)
+and `reference_safety_active` (whether its safety layer changed that action), with
+`reference_info=True`, a named `reference`, or `action_mode="residual"`; `cost_formation`, `cost_tracking`, `cost_control` (the step's terms, × dt),
 `obstacle_clearance`, `vehicle_clearance` (surface to surface, inf when nothing is there),
 `obstacle_contact`, `vehicle_contact`, `slot_error`, `applied_action`. The PettingZoo env gives
 plain Python values (floats, bools, lists for vectors); the Gymnasium and vector envs give arrays.
@@ -162,7 +163,7 @@ plain Python values (floats, bools, lists for vectors); the Gymnasium and vector
 | `sensing_range` | `{opt.sensing_range:g}` | [m], surface distance (centre distance for vehicles) |
 | `k_vehicles` | `{opt.k_vehicles}` | nearest-vehicle slots per local observation |
 | `agent_id` | `{opt.agent_id}` | a one-hot of the vehicle's index in each local observation |
-| `reference_info` | `{opt.reference_info}` | compute the reference action for the infos |
+| `reference_info` | `{opt.reference_info}` | compute the reference action for the infos (one controller call per step); `None`: only when `reference` or `reference_avoid` is given |
 | `reference` | `None` | the reference controller: a `formation_env.Policy` built for the scenario, a policy spec (`"nash-cbf"`), or `None` for `{sc.reference_policy}` |
 | `reference_avoid` | `None` | shorthand for `reference=NashNSBBCPolicy(scenario, avoid=...)` (`"all"`, `"leader"`, `"none"`) |
 | `max_episode_steps` | `{sc.n_steps}` | truncation length |

@@ -96,13 +96,13 @@ def test_reference_driving_pettingzoo_reproduces_simulate():
         _, _, _, _, infos = env.step({a: u[int(a.split("_")[1])] for a in names})
         p.append(env.state()[:40].reshape(10, 2, 2)[:, 0])
     np.testing.assert_array_equal(np.array(p), res.p)
-    # the reference action in the infos is that same controller's
-    sc2 = fe.parallel_env(sid)
+    # the reference action in the infos (asked for) is that same controller's
+    sc2 = fe.parallel_env(sid, reference_info=True)
     _, infos = sc2.reset(seed=4)
     np.testing.assert_array_equal(infos["vehicle_3"]["reference_action"], fe.NashNSBBCPolicy(sc)(sc2.state())[3])
 
 
-@pytest.mark.parametrize("reference_info", [True, False])
+@pytest.mark.parametrize("reference_info", [True, False, None])
 def test_pettingzoo_infos_are_the_episode_arrays(reference_info):
     env = fe.parallel_env("Formation-AppearingSmallObstacle-v0", reference_info=reference_info)
     env.reset(seed=1)
@@ -110,7 +110,7 @@ def test_pettingzoo_infos_are_the_episode_arrays(reference_info):
     for _ in range(30):
         _, _, _, _, infos = env.step({a: rng.uniform(-10, 10, 2) for a in env.agents})
         arrays = env._ep.infos
-        assert ("reference_action" in arrays) == reference_info
+        assert ("reference_action" in arrays) == bool(reference_info)     # None: off, no reference named
         for a in env.possible_agents:
             i = int(a.split("_")[1])
             assert list(infos[a]) == list(arrays)                       # every key, in the same order

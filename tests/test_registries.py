@@ -126,7 +126,8 @@ def test_a_policy_is_refused_on_a_scenario_it_was_not_built_for():
 def test_environments_are_handed_their_reference():
     sid = "Formation-StaticObstacleLeader-v0"
     sc = fe.get_scenario(sid)
-    pz = fe.parallel_env(sid)
+    assert "reference_action" not in fe.parallel_env(sid).reset(seed=0)[1]["vehicle_0"]   # not asked for: not paid
+    pz = fe.parallel_env(sid, reference_info=True)
     _, infos = pz.reset(seed=0)
     np.testing.assert_array_equal(infos["vehicle_0"]["reference_action"],
                                   fe.make_policy("nash-nsb-leader-3r", sc)(pz.state())[0])   # the scenario's preset

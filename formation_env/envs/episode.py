@@ -64,7 +64,7 @@ class Episodes:
                                        f"{self.scenario.reference_policy!r}: {exc}") from None
         self.core = BatchCore(self.scenario, num_envs, max_episode_steps=options.max_episode_steps)
         self.obs_layout = ObservationLayout.from_options(self.scenario.formation, options)
-        self.with_reference = bool(options.reference_info or need_reference)
+        self.with_reference = bool(options.wants_reference_info or need_reference)
         #: the reference controller (a Policy) the infos and residual actions use, or None
         self.reference = build_reference(self.scenario, options) if self.with_reference else None
         self.infos: dict[str, np.ndarray] = {}

@@ -32,9 +32,11 @@ class EnvOptions:
         within ``sensing_range`` of the centre); 0 (default) for none.
     agent_id : bool
         Append a one-hot of the vehicle's index to each local observation.
-    reference_info : bool
-        Put the reference controller's action in the infos (costs one controller call per
-        step; turn off for speed when nothing reads it).
+    reference_info : bool or None
+        Put the reference controller's action in the infos. It costs one controller call per
+        step (at B = 4,096 it cut the vector env's random-action rate to about a fifth), so
+        ``None`` (default) turns it on only when a reference is named (``reference`` or
+        ``reference_avoid``); residual mode runs the reference, and fills the infos, either way.
     reference : Policy, str or None
         The reference controller of the infos and of residual mode: a :class:`Policy` built
         for the scenario (the environment then owns its memory: give each environment its
@@ -52,14 +54,23 @@ class EnvOptions:
     sensing_range: float = 5.0
     k_vehicles: int = 0
     agent_id: bool = False
-    reference_info: bool = True
+    reference_info: bool | None = None
     reference: Policy | str | None = None
     reference_avoid: str | None = None
     max_episode_steps: int | None = None
 
+    @property
+    def wants_reference_info(self) -> bool:
+        """``reference_info``, or with ``None`` whether a reference was named."""
+        if self.reference_info is not None:
+            return self.reference_info
+        return self.reference is not None or self.reference_avoid is not None
+
     def __post_init__(self) -> None:
-        for name in ("terminate_on_collision", "reference_info", "agent_id"):
+        for name in ("terminate_on_collision", "agent_id"):
             flag(name, getattr(self, name))
+        if self.reference_info is not None:
+            flag("reference_info", self.reference_info)
         positive("collision_penalty", self.collision_penalty, allow_zero=True)
         if self.reference_avoid is not None and self.reference_avoid not in AVOID_MODES:
             raise InvalidArgumentError(f"reference_avoid must be one of {AVOID_MODES} or None, "

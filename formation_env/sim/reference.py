@@ -106,7 +106,11 @@ class Waypoints:
         object.__setattr__(self, "points", frozen(pts))
         sp = at_most("speed", positive("speed", self.speed), MAX_MAGNITUDE, "the package's scale is metres and seconds")
         object.__setattr__(self, "speed", sp)
-        knots = np.concatenate([[0.0], np.cumsum(legs) / sp])
+        with np.errstate(over="ignore", divide="ignore"):
+            knots = np.concatenate([[0.0], np.cumsum(legs) / sp])
+        if not (np.all(np.isfinite(knots)) and np.all(np.diff(knots) > 0)):   # a subnormal speed overflows
+            raise InvalidArgumentError(f"speed {sp!r} m/s is too slow for these waypoints: the path's times "
+                                       f"overflow; use a faster one")
         v0 = (pts[1] - pts[0]) / legs[0] * sp
         v1 = (pts[-1] - pts[-2]) / legs[-1] * sp
         spline = scipy.interpolate.CubicSpline(knots, pts, bc_type=((1, v0), (1, v1)))
