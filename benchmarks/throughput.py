@@ -6,7 +6,9 @@ Cases, all with 10 agents, interleaved and repeated (medians reported):
 
 * formation_env PettingZoo env (one env) and vector env at each B, with random actions and
   with the reference controller computing every action (``Formation-MovingObstacle-v0``,
-  one moving obstacle; ``reference_info=False`` so the reference runs once, in the loop);
+  one moving obstacle), with the options a user gets by default (``reference_info`` off
+  unless asked for, so the reference runs once, in the loop); and at the largest B, random
+  actions with ``reference_info=True`` (the reference's action computed for the infos);
 * MPE2 ``simple_spread_v3`` and ``simple_formation_v1`` (N = 10, continuous actions), one env;
 * VMAS ``navigation`` (n_agents = 10) on the CPU at each B;
 * a plain numpy floor at the largest B: 10 double integrators per copy, a gain matmul and
@@ -53,7 +55,7 @@ def _timed(step, seconds: float) -> float:
 def fe_parallel(reference: bool):
     import formation_env as fe
 
-    env = fe.parallel_env(ID, reference_info=False)
+    env = fe.parallel_env(ID)                                  # the defaults a user gets
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     pool = [{a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.possible_agents} for _ in range(POOL)]
@@ -76,12 +78,12 @@ def fe_parallel(reference: bool):
     return step
 
 
-def fe_vector(B: int, reference: bool):
+def fe_vector(B: int, reference: bool, reference_info: bool | None = None):
     import gymnasium as gym
 
     import formation_env as fe
 
-    envs = gym.make_vec(ID, num_envs=B, vectorization_mode="vector_entry_point", reference_info=False)
+    envs = gym.make_vec(ID, num_envs=B, vectorization_mode="vector_entry_point", reference_info=reference_info)
     obs, _ = envs.reset(seed=0)
     rng = np.random.default_rng(0)
     pool = [rng.uniform(-1, 1, (B, N, 2)).astype(np.float32) for _ in range(POOL)]
@@ -193,6 +195,7 @@ def main() -> None:
                  f"VMAS navigation B={B}": lambda B=B: vmas_case(B),
                  f"formation_env vector B={B}, reference": lambda B=B: fe_vector(B, True)}
         if B == top:
+            group[f"formation_env vector B={B}, random, reference_info=True"] = lambda B=B: fe_vector(B, False, True)
             group[f"numpy floor B={top}"] = lambda: numpy_floor(top)
         groups.append(group)
     steppers, skipped = [], []
