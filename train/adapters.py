@@ -49,15 +49,11 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 from formation_env import Episodes, InvalidArgumentError
 from formation_env.envs.options import make_options
 
+from .features import reference_features
 from .objective import REWARDS, training_reward
 
 MODES = ("joint", "residual", "shared")
 OBSERVATIONS = ("local", "state")
-
-
-def reference_features(u_ref: np.ndarray, u_max: float) -> np.ndarray:
-    """What a residual policy observes of the reference: its commands (B, N, m) / u_max, flat float32."""
-    return (u_ref / u_max).reshape(u_ref.shape[0], -1).astype(np.float32)
 
 
 class FormationSB3VecEnv(VecEnv):

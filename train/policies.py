@@ -28,7 +28,7 @@ from formation_env import (
     register_policy,
 )
 
-from .adapters import reference_features
+from .features import reference_features
 
 
 class TrainedPolicy(Policy):
