@@ -167,6 +167,7 @@ plain Python values (floats, bools, lists for vectors); the Gymnasium and vector
 | `reference` | `None` | the reference controller: a `formation_env.Policy` built for the scenario, a policy spec (`"nash-cbf"`), or `None` for `{sc.reference_policy}` |
 | `reference_avoid` | `None` | shorthand for `reference=NashNSBBCPolicy(scenario, avoid=...)` (`"all"`, `"leader"`, `"none"`) |
 | `max_episode_steps` | `{sc.n_steps}` | truncation length |
+| `blas_threads` | `{opt.blas_threads}` | BLAS threads a step of 64 rows or more may use; `None`: as BLAS is set (`formation_env/threads.py`) |
 
 Unknown arguments raise `formation_env.ArgumentTypeError` (a `TypeError`) naming the accepted ones; `reset(options=...)` takes no options but the
 vector env's `reset_mask` with `autoreset_mode="Disabled"` (the Gymnasium and vector envs refuse any other, the PettingZoo env warns). To change the scenario itself, pass a Scenario:

@@ -19,6 +19,7 @@ from ..errors import ArgumentTypeError, PolicyMismatchError, ShapeError
 from ..scenarios.registry import resolve_scenario
 from ..sim.scenario import Scenario
 from ..sim.state import StateLayout
+from ..threads import DEFAULT_BLAS_THREADS, blas_limit
 
 
 class OldSignalNames:
@@ -78,6 +79,9 @@ class Policy(abc.ABC):
 
     #: short description shown in the evaluation reports
     description = ""
+    #: BLAS threads a call on 64 states or more may use (None: as BLAS is set;
+    #: :mod:`formation_env.threads`)
+    blas_threads: int | None = DEFAULT_BLAS_THREADS
 
     def __init__(self, scenario: Scenario | str) -> None:
         self.scenario = scenario = resolve_scenario(scenario)
@@ -88,13 +92,15 @@ class Policy(abc.ABC):
 
     def __call__(self, state) -> np.ndarray:
         arr, batched = self.layout.validate(state)
-        u = self._act(arr).u
+        with blas_limit(self.blas_threads, arr.shape[0]):
+            u = self._act(arr).u
         return u if batched else u[0]
 
     def act(self, state) -> PolicyStep:
         """Like calling the policy, but return every signal of the call (always batched)."""
         arr, _ = self.layout.validate(state)
-        return self._act(arr)
+        with blas_limit(self.blas_threads, arr.shape[0]):
+            return self._act(arr)
 
     def reset(self) -> None:  # noqa: B027 - a hook: most policies have no memory
         """Forget any memory (none by default); call it before a new episode."""

@@ -28,6 +28,7 @@ from ..errors import ArgumentTypeError, FormationEnvError, InvalidArgumentError
 from ..scenarios.registry import resolve_scenario
 from ..sim.core import BatchCore
 from ..sim.state import batch_mask
+from ..threads import blas_limit
 from .observations import ObservationLayout
 from .options import EnvOptions, build_reference
 
@@ -91,6 +92,10 @@ class Episodes:
     # ------------------------------------------------------------------ transitions
     def reset(self, rows=None, seeds=None, rngs=None) -> None:
         """Start new episodes in ``rows`` (all by default); see :meth:`BatchCore.reset`."""
+        with blas_limit(self.options.blas_threads, self.core.B):
+            self._reset(rows, seeds, rngs)
+
+    def _reset(self, rows, seeds, rngs) -> None:
         self.core.reset(rows, seeds, rngs)
         if rows is None and self.reference is not None:
             self.reference.reset()
@@ -107,6 +112,10 @@ class Episodes:
         """
         if not self.started:
             raise InvalidArgumentError("step() before reset(): call reset() first")
+        with blas_limit(self.options.blas_threads, self.core.B):
+            return self._step(action, residual, what)
+
+    def _step(self, action, residual: bool, what: str | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         c, opt, dt = self.core, self.options, self.scenario.dt
         u = c.check_action(action, what or ("residual action" if residual else "action"))
         if residual:

@@ -6,7 +6,7 @@ import dataclasses
 import warnings
 from dataclasses import dataclass
 
-from .._validate import flag, positive
+from .._validate import flag, integer, positive
 from ..control.nash_nsb import AVOID_MODES, NashNSBBCPolicy
 from ..control.policy import Policy
 from ..control.registry import make_policy
@@ -44,6 +44,9 @@ class EnvOptions:
         ``reference_policy``.
     reference_avoid : {"all", "leader", "none"} or None
         Shorthand for ``reference=NashNSBBCPolicy(scenario, avoid=...)``; not with ``reference``.
+    blas_threads : int or None
+        BLAS threads a step of a batch of 64 rows or more may use; ``None`` (default) leaves
+        BLAS as it is (:mod:`formation_env.threads`).
     max_episode_steps : int or None
         Truncation length; the scenario's by default.
     """
@@ -58,6 +61,7 @@ class EnvOptions:
     reference: Policy | str | None = None
     reference_avoid: str | None = None
     max_episode_steps: int | None = None
+    blas_threads: int | None = None
 
     @property
     def wants_reference_info(self) -> bool:
@@ -71,6 +75,8 @@ class EnvOptions:
             flag(name, getattr(self, name))
         if self.reference_info is not None:
             flag("reference_info", self.reference_info)
+        if self.blas_threads is not None:
+            integer("blas_threads", self.blas_threads, low=1)
         positive("collision_penalty", self.collision_penalty, allow_zero=True)
         if self.reference_avoid is not None and self.reference_avoid not in AVOID_MODES:
             raise InvalidArgumentError(f"reference_avoid must be one of {AVOID_MODES} or None, "
