@@ -22,7 +22,7 @@ ALLOWED = {
     "envs": {"sim", "scenarios", "control", "envs"},
     "suite": {"sim", "scenarios", "control", "envs", "suite"},
 }
-SHARED = {"errors", "_validate", "progress"}
+SHARED = {"errors", "_validate", "progress", "threads"}
 
 
 def _module_name(path: Path) -> str:
