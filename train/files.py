@@ -44,6 +44,16 @@ def config_from_data(cls, data: dict, overrides: dict):
     return cls(**data)
 
 
+def changed_fields(stored: dict, cfg, growable: str) -> list[str]:
+    """The fields of the dataclass config ``cfg`` that differ from a ``stored`` one (its JSON),
+    but ``growable``; a field the stored one lacks (added since it was written) counts as its
+    default. What a resume refuses."""
+    now = dataclasses.asdict(cfg)
+    defaults = {f.name: f.default for f in dataclasses.fields(cfg)}
+    return sorted(k for k in set(stored) | set(now)
+                  if k != growable and stored.get(k, defaults.get(k)) != now.get(k))
+
+
 def append_row(path: Path, row: dict) -> None:
     """One CSV row (a header first in a new file), on disk before the call returns."""
     new = not path.exists()

@@ -96,28 +96,51 @@ class ObjectiveCheck:
         return {**asdict(self), "seeds": list(self.seeds), "passed": self.passed}
 
 
+@functools.lru_cache(maxsize=64)
+def _rollout(scenario: str, policy: str, seeds: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """One episode per seed of ``policy`` commanding every vehicle: every step's rewards without
+    any penalty and contact flags, each (S, n, N), read-only.
+
+    The trajectory does not depend on the penalty or the reward's transform, so every check of a
+    scenario scores all of them from this one rollout.
+    """
+    ep = fe.Episodes(scenario, len(seeds), fe.EnvOptions(collision_penalty=0.0, reference_info=False))
+    ep.reset(seeds=list(seeds))
+    act = fe.make_policy(policy, ep.scenario)
+    act.reset()
+    free, touching = [], []
+    for _ in range(ep.core.max_episode_steps):
+        rewards, _, _ = ep.step(act.act(ep.state()).u)
+        free.append(rewards)
+        touching.append(ep.infos["obstacle_contact"] | ep.infos["vehicle_contact"])
+    out = np.array(free), np.array(touching)
+    for x in out:
+        x.setflags(write=False)
+    return out
+
+
 def run_policy(scenario: str, policy: str, seeds, *, reward: str, collision_penalty: float):
     """One episode per seed of ``policy`` commanding every vehicle: (returns, Σ J_i, contact steps).
 
     Returns are the team's undiscounted sums of :func:`training_reward`, what a joint learner's
     episode return is under that reward (:class:`train.adapters.FormationSB3VecEnv`).
     """
-    ep = fe.Episodes(scenario, len(seeds), fe.EnvOptions(collision_penalty=collision_penalty, reference_info=False))
-    ep.reset(seeds=list(seeds))
-    act = fe.make_policy(policy, ep.scenario)
-    act.reset()
-    n = len(seeds)
-    returns, costs, contacts = np.zeros(n), np.zeros(n), np.zeros(n)
-    for _ in range(ep.core.max_episode_steps):
-        rewards, _, _ = ep.step(act.act(ep.state()).u)
-        touching = ep.infos["obstacle_contact"] | ep.infos["vehicle_contact"]
-        returns += training_reward(rewards, reward).sum(axis=1)
-        costs -= np.sum(rewards + collision_penalty * touching, axis=1)
-        contacts += touching.sum(axis=1)
-    return returns, costs, contacts
+    free, touching = _rollout(scenario, policy, tuple(seeds))
+    # the env's rewards under this penalty, as it subtracts it (where in contact)
+    rewards = np.where(touching, free - collision_penalty, free)
+    # summed over the vehicles each step, then step after step (cumsum: in order, as an episode adds up)
+    returns = np.cumsum(training_reward(rewards, reward).sum(axis=2), axis=0)[-1]
+    costs = -np.cumsum(free.sum(axis=2), axis=0)[-1]
+    return returns, costs, touching.sum(axis=(0, 2)).astype(float)
 
 
-@functools.lru_cache(maxsize=64)
+def config_penalty(cfg) -> float:
+    """A training config's penalty per contact vehicle-step, :func:`priced_penalty` where it gives none."""
+    if cfg.collision_penalty is None:
+        return priced_penalty(cfg.scenario, cfg.seed)
+    return float(cfg.collision_penalty)
+
+
 def priced_penalty(scenario: str, seed: int = 0, episodes: int = CHECK_EPISODES) -> float:
     """:data:`PRICE_FACTOR` times the reference's largest episode Σ J_i on the check seeds."""
     sc = fe.get_scenario(scenario)
@@ -126,7 +149,6 @@ def priced_penalty(scenario: str, seed: int = 0, episodes: int = CHECK_EPISODES)
     return float(PRICE_FACTOR * max(costs.max(), 1.0))
 
 
-@functools.lru_cache(maxsize=64)
 def check(scenario: str, reward: str = "cost", collision_penalty: float | None = None, seed: int = 0,
           episodes: int = CHECK_EPISODES) -> ObjectiveCheck:
     """The reference and the floors under a training reward (see the module docstring)."""

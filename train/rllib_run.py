@@ -39,6 +39,7 @@ from formation_env.errors import FormationEnvError, InvalidArgumentError
 from . import objective
 from .files import (
     append_row,
+    changed_fields,
     config_from_data,
     drop_rows_after,
     read_json_object,
@@ -131,11 +132,6 @@ def make_env(env_config: dict):
                                                  collision_penalty=env_config["collision_penalty"]))
 
 
-def penalty(cfg: RLlibConfig) -> float:
-    """The run's collision penalty, priced from the reference where the config gives none."""
-    return objective.priced_penalty(cfg.scenario, cfg.seed) if cfg.collision_penalty is None else cfg.collision_penalty
-
-
 def algorithm_config(cfg: RLlibConfig):
     """RLlib's ``PPOConfig`` of a run: one module shared by every vehicle."""
     from ray.rllib.algorithms.ppo import PPOConfig
@@ -145,7 +141,8 @@ def algorithm_config(cfg: RLlibConfig):
     register_env(ENV_NAME, make_env)
     return (
         PPOConfig()
-        .environment(ENV_NAME, env_config={"scenario": cfg.scenario, "collision_penalty": penalty(cfg)})
+        .environment(ENV_NAME, env_config={"scenario": cfg.scenario,
+                                           "collision_penalty": objective.config_penalty(cfg)})
         .multi_agent(policies={MODULE}, policy_mapping_fn=_shared)
         .env_runners(num_env_runners=cfg.num_env_runners, num_envs_per_env_runner=cfg.num_envs_per_env_runner,
                      num_cpus_per_env_runner=1)
@@ -189,11 +186,7 @@ def train(cfg: RLlibConfig, out, *, resume: bool = False, progress: bool = True,
     if (out / "config.json").exists():
         if not resume:
             raise FileExistsError(f"{out} holds a run already; pass --resume or another --out")
-        then = json.loads((out / "config.json").read_text())
-        now = dataclasses.asdict(cfg)
-        defaults = {f.name: f.default for f in dataclasses.fields(RLlibConfig)}   # a field added since
-        changed = sorted(k for k in set(then) | set(now)
-                         if k != "iterations" and then.get(k, defaults.get(k)) != now.get(k))
+        changed = changed_fields(json.loads((out / "config.json").read_text()), cfg, "iterations")
         if changed:
             raise InvalidArgumentError(f"{out} was made with another config ({changed} differ from "
                                        f"{out / 'config.json'}); resume it with that one (only iterations "

@@ -22,8 +22,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
-import shutil
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +38,15 @@ from formation_env.progress import Progress
 
 from . import bc, objective, resume_state
 from .adapters import MODES, OBSERVATIONS, REWARDS, FormationSB3VecEnv
-from .files import config_from_data, drop_rows_after, read_json_object, save_folder, whole_folders, write_atomic
+from .files import (
+    changed_fields,
+    config_from_data,
+    drop_rows_after,
+    read_json_object,
+    save_folder,
+    whole_folders,
+    write_atomic,
+)
 from .held_out import HeldOutEval, reference_score
 
 ALGOS = {"ppo": PPO, "sac": SAC}
@@ -171,17 +177,10 @@ class ProgressBar(BaseCallback):
         self._bar.__exit__(None, None, None)
 
 
-def collision_penalty(cfg: TrainConfig) -> float:
-    """The config's penalty per contact vehicle-step, priced from the reference where ``None``."""
-    if cfg.collision_penalty is None:
-        return objective.priced_penalty(cfg.scenario, cfg.seed)
-    return float(cfg.collision_penalty)
-
-
 def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, reference_info: bool = False):
     return FormationSB3VecEnv(cfg.scenario, num_envs, mode=cfg.mode, residual_scale=cfg.residual_scale,
                               seed=seed, reset_seeds=reset_seeds, observation=cfg.observation, reward=cfg.reward,
-                              collision_penalty=collision_penalty(cfg), k_vehicles=cfg.k_vehicles,
+                              collision_penalty=objective.config_penalty(cfg), k_vehicles=cfg.k_vehicles,
                               agent_id=cfg.agent_id, desync_starts=cfg.desync_starts and reset_seeds is None,
                               residual_cost=cfg.residual_cost,
                               reference_info=reference_info or cfg.mode == "residual")
@@ -193,14 +192,14 @@ def _save_untrained(model, normalize, folder: Path) -> None:
     ``untrained/model.zip`` evaluates like ``model.zip`` once the run has finished (its
     ``meta.json`` is written then): for a residual run, the residual the learner started from.
     """
-    tmp = folder.with_name(f".tmp_{folder.name}_{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    model.save(str(tmp / "model.zip"))
-    if normalize is not None:
-        normalize.save(str(tmp / "vecnormalize.pkl"))
-    shutil.rmtree(folder, ignore_errors=True)        # a start that failed after writing it
-    tmp.rename(folder)                               # whole or not at all
+    def write(tmp: Path) -> None:
+        tmp.mkdir()
+        model.save(str(tmp / "model.zip"))
+        if normalize is not None:
+            normalize.save(str(tmp / "vecnormalize.pkl"))
+
+    # whole or not at all, like a checkpoint (its marker says the step: 0); nothing to prune
+    save_folder(folder.parent, folder.name, write, "state.json", {"steps": 0}, prefix=f"{folder.name}_", keep=1)
 
 
 def checkpoints(folder: Path) -> list[tuple[int, Path]]:
@@ -302,10 +301,7 @@ rollout is dropped).
     if resume:
         if not stored.exists():
             raise FileNotFoundError(f"--resume: no checkpoint in {ckpt_dir} ({out} holds no run)")
-        then, now = json.loads(stored.read_text()), dataclasses.asdict(cfg)
-        defaults = {f.name: f.default for f in dataclasses.fields(TrainConfig)}  # a field added since
-        changed = sorted(k for k in set(then) | set(now)
-                         if k != "total_steps" and then.get(k, defaults.get(k)) != now.get(k))
+        changed = changed_fields(json.loads(stored.read_text()), cfg, "total_steps")
         if changed:
             raise ValueError(f"{out} was made with another config ({changed} differ from {stored}); resume "
                              "it with that one (only total_steps may change), or use another --out")
