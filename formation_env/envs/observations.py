@@ -36,6 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import flag, integer, positive
+from ..errors import InvalidArgumentError
 from ..sim.formation import Formation
 from ..sim.geometry import Geometry, geometry, surface_distances
 
@@ -161,7 +162,7 @@ class ObservationLayout:
         if not (self.kv or self.agent_id):
             return base
         if self.kv and p is None:
-            raise ValueError("k_vehicles needs the positions: pass p")
+            raise InvalidArgumentError("k_vehicles needs the vehicles' positions: pass p")
         return np.concatenate([base] + self._extras(p, v), axis=2)
 
     def _extras(self, p, v) -> list[np.ndarray]:

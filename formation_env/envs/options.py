@@ -34,9 +34,10 @@ class EnvOptions:
         Append a one-hot of the vehicle's index to each local observation.
     reference_info : bool or None
         Put the reference controller's action in the infos. It costs one controller call per
-        step (at B = 4,096 it cut the vector env's random-action rate to about a fifth), so
-        ``None`` (default) turns it on only when a reference is named (``reference`` or
-        ``reference_avoid``); residual mode runs the reference, and fills the infos, either way.
+        step (at B = 4,096 with random actions it made the vector env 27 times slower here;
+        README, Performance), so ``None`` (default) turns it on only when a reference is named
+        (``reference`` or ``reference_avoid``); residual mode runs the reference, and fills the
+        infos, either way.
     reference : Policy, str or None
         The reference controller of the infos and of residual mode: a :class:`Policy` built
         for the scenario (the environment then owns its memory: give each environment its
