@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from formation_env.suite.evaluate import ci95, read_rows
+from formation_env.suite.evaluate import _matrix, ci95, read_rows
 
 SAME_TASK = ("Formation-StaticObstacleLeader-v0", "Formation-StaticObstacleLeaderTight-v0")
 REFERENCE = "nash-nsb-all"
@@ -67,17 +67,11 @@ def paired(rows: list[dict], policies: list[str]) -> str:
 
 
 def per_scenario(rows: list[dict], policies: list[str]) -> str:
-    """Contact-free share · Σ J_i (mean ± 95% CI half width over the seeds) per scenario."""
-    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
-    out = ["| scenario | " + " | ".join(policies) + " |", "|---|" + "---:|" * len(policies)]
-    for sid in scenarios:
-        cells = []
-        for p in policies:
-            g = [r for r in rows if r["policy"] == p and r["scenario"] == sid]
-            free = np.mean([r["obstacle_collisions"] == 0 and r["vehicle_collisions"] == 0 for r in g])
-            cells.append(f"{100 * free:.0f}% · {_fmt(*ci95([r['cost_total'] for r in g]))}")
-        out.append(f"| {sid} | " + " | ".join(cells) + " |")
-    return "\n".join(out)
+    """Contact-free share · Σ J_i per scenario: the suite summary's own matrix, for these policies."""
+    groups: dict[tuple, list] = {}
+    for r in rows:
+        groups.setdefault((r["policy"], r["scenario"]), []).append(r)
+    return "\n".join(_matrix(groups, policies, list(dict.fromkeys(r["scenario"] for r in rows))))
 
 
 def write_blocks(path: Path, blocks: dict[str, str]) -> None:
