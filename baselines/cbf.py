@@ -24,11 +24,13 @@ qpsolvers) stays as close as possible to the nominal command within the box boun
     \min_a \tfrac12 |a - a_{nom}|^2
     \quad\text{s.t.}\quad n_j^T a_{rel,j} \ge b_j,\quad |a|_\infty \le u_{max}.
 
-When the bounds cannot meet every barrier (an obstacle appearing too close) the QP is
-infeasible; it is then solved again with slacks ``delta`` on the barriers, and their largest
-value is reported. Slacks are zero whenever the barriers can be met. A barrier whose right-hand
-side is below ``-sqrt(m) u_max`` (or ``-2 sqrt(m) u_max`` for two vehicles) holds for every
-admissible acceleration and is left out of the QP.
+Where the (clipped) nominal command already meets every barrier it is the QP's solution, and
+no QP is solved (OSQP would return it to its tolerance). When the bounds cannot meet every
+barrier (an obstacle appearing too close) the QP is infeasible; it is then solved again with
+slacks ``delta`` on the barriers, and their largest value is reported. Slacks are zero
+whenever the barriers can be met. A barrier whose right-hand side is below ``-sqrt(m) u_max``
+(or ``-2 sqrt(m) u_max`` for two vehicles) holds for every admissible acceleration and is left
+out of the QP.
 """
 
 from __future__ import annotations
@@ -96,22 +98,29 @@ class CBFSafetyFilter:
         ``j >= 0``: vehicle i against obstacle j (``a_rel = a_i``); ``j < 0``: against vehicle
         ``-j - 1`` (``a_rel = a_i - a_j``).
         """
+        i, j, n, b = self._barrier_arrays(p, v, obs_p, obs_v, obs_r, obs_present)
+        return [(int(i[r]), int(j[r]), n[r], float(b[r])) for r in range(len(b))]
+
+    def _barrier_arrays(self, p, v, obs_p, obs_v, obs_r, obs_present):
+        """:meth:`barriers` as arrays ``i, j (nc,), n (nc, m), b (nc,)``: every obstacle of every
+        vehicle (vehicle-major), then every pair of vehicles ``i < j``."""
         P, sc = self.params, self.scenario
-        rv, N, m = sc.vehicle_radius, p.shape[0], p.shape[1]
-        pairs = [(i, k, p[i] - obs_p[k], v[i] - obs_v[k], obs_r[k] + rv + P.margin, 1.0)
-                 for i in range(N) for k in range(obs_p.shape[0]) if obs_present[k]]
-        pairs += [(i, -j - 1, p[i] - p[j], v[i] - v[j], 2 * rv + P.vehicle_margin, 2.0)
-                  for i in range(N) for j in range(i + 1, N)]
-        out = []
-        for i, j, d, w, D, reach in pairs:
-            dist = float(np.sqrt(d @ d))
-            n = d / max(dist, 1e-12)
-            s = -float(n @ w)
-            wt2 = max(float(w @ w) - s * s, 0.0)
-            b = P.k1 * s - P.k0 * (dist - D) - wt2 / max(dist, 1e-12)
-            if b > -reach * np.sqrt(m) * sc.u_max:  # otherwise no admissible acceleration violates it
-                out.append((i, j, n, b))
-        return out
+        rv, (N, m) = sc.vehicle_radius, p.shape
+        vi, ob = np.nonzero(np.broadcast_to(np.asarray(obs_present, bool), (N, obs_p.shape[0])))
+        pi, pj = np.triu_indices(N, 1)
+        d = np.concatenate([p[vi] - obs_p[ob], p[pi] - p[pj]])
+        w = np.concatenate([v[vi] - obs_v[ob], v[pi] - v[pj]])
+        D = np.concatenate([obs_r[ob] + rv + P.margin, np.full(pi.size, 2 * rv + P.vehicle_margin)])
+        reach = np.concatenate([np.ones(vi.size), np.full(pi.size, 2.0)])
+        dist = np.sqrt(np.sum(d * d, axis=1))
+        n = d / np.maximum(dist, 1e-12)[:, None]
+        closing = -np.sum(n * w, axis=1)
+        wt2 = np.maximum(np.sum(w * w, axis=1) - closing ** 2, 0.0)
+        b = P.k1 * closing - P.k0 * (dist - D) - wt2 / np.maximum(dist, 1e-12)
+        keep = b > -reach * np.sqrt(m) * sc.u_max          # otherwise no admissible acceleration violates it
+        i = np.concatenate([vi, pi])[keep]
+        j = np.concatenate([ob, -pj - 1])[keep]
+        return i, j, n[keep], b[keep]
 
     def filter(self, p, v, obs_p, obs_v, obs_r, obs_present, u_nom) -> tuple[np.ndarray, float]:
         """Safe accelerations (N, m) of one state and the largest slack used."""
@@ -119,18 +128,18 @@ class CBFSafetyFilter:
         lim = sc.u_max
         N, m = u_nom.shape
         a_nom = np.clip(u_nom, -lim, lim)
-        rows = self.barriers(p, v, obs_p, obs_v, obs_r, obs_present)
-        if not rows:
+        i, j, n, b = self._barrier_arrays(p, v, obs_p, obs_v, obs_r, obs_present)
+        nc, nv = b.size, N * m
+        G = np.zeros((nc, nv))                    # n^T a_rel >= b  as  G a <= h
+        cols = i[:, None] * m + np.arange(m)
+        np.put_along_axis(G, cols, -n, axis=1)
+        pair = j < 0                              # another vehicle: a_rel = a_i - a_j
+        k = -j[pair] - 1
+        G[np.flatnonzero(pair)[:, None], k[:, None] * m + np.arange(m)] = n[pair]
+        h = -b
+        if not nc or np.all(G @ a_nom.ravel() <= h):
+            # the nominal meets every barrier: it is the QP's solution (OSQP would return it to 1e-9)
             return a_nom, 0.0
-        nc, nv = len(rows), N * m
-        G = np.zeros((nc, nv))
-        h = np.zeros(nc)
-        for r, (i, j, n, b) in enumerate(rows):   # n^T a_rel >= b  as  G a <= h
-            G[r, i * m:(i + 1) * m] = -n
-            if j < 0:  # another vehicle: a_rel = a_i - a_j
-                k = -j - 1
-                G[r, k * m:(k + 1) * m] = n
-            h[r] = -b
         x = self._solve(sp.identity(nv, format="csc"), -a_nom.ravel(), G, h, np.full(nv, lim))
         if x is not None:
             return np.clip(x.reshape(N, m), -lim, lim), 0.0
@@ -162,6 +171,7 @@ class NashCBFPolicy(Policy):
     """
 
     description = "Nash command behind a CBF-QP safety filter (OSQP)"
+    batches_rows = True
 
     def __init__(self, scenario, params: CBFParams | None = None) -> None:
         super().__init__(scenario)

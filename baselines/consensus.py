@@ -63,6 +63,7 @@ class ConsensusAPFPolicy(Policy):
     """
 
     description = "consensus PD on relative errors + artificial potential field"
+    batches_rows = True
 
     def __init__(self, scenario, params: ConsensusAPFParams | None = None) -> None:
         super().__init__(scenario)

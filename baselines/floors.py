@@ -12,6 +12,7 @@ class ZeroPolicy(Policy):
     """Zero acceleration: every vehicle keeps its initial velocity."""
 
     description = "zero acceleration"
+    batches_rows = True
 
     def _act(self, states):
         B, (N, m) = states.shape[0], (self.layout.n, self.layout.m)

@@ -34,7 +34,7 @@ from .envs.gym_env import FormationEnv
 from .envs.observations import ObservationLayout
 from .envs.options import EnvOptions
 from .envs.pettingzoo_env import FormationParallelEnv, env, parallel_env
-from .envs.simulate import SimulationResult, simulate
+from .envs.simulate import SimulationResult, simulate, simulate_batch
 from .envs.vector_env import FormationVectorEnv
 from .errors import (
     ArgumentTypeError,
@@ -55,7 +55,7 @@ from .sim.obstacles import Obstacle
 from .sim.reference import Circle, StraightLine, Waypoints
 from .sim.scenario import RandomObstacles, Scenario
 from .sim.state import StateLayout
-from .suite.episode import Perturbation, episode
+from .suite.episode import Perturbation, episode, episodes
 
 __version__ = "0.2.0.dev0"
 
@@ -66,7 +66,7 @@ __all__ = [
     "NashNSBParams", "NoEquilibriumError", "ObservationLayout", "Obstacle", "Policy", "PolicyMismatchError",
     "PolicyStep", "RandomObstacles", "Scenario", "ShapeError", "SimulationResult", "StateLayout",
     "StraightLine", "UnknownPolicyError", "UnknownScenarioError", "UnstableSamplingError", "Waypoints",
-    "Perturbation", "compute_metrics", "describe_policy", "env", "episode", "get_scenario", "grid", "line",
+    "Perturbation", "compute_metrics", "describe_policy", "env", "episode", "episodes", "get_scenario", "grid", "line",
     "list_policies", "list_scenarios",
-    "make_policy", "parallel_env", "register", "register_policy", "simulate", "triangle", "wedge",
+    "make_policy", "parallel_env", "register", "register_policy", "simulate", "simulate_batch", "triangle", "wedge",
 ]

@@ -82,6 +82,30 @@ def test_cbf_meets_every_barrier_it_keeps():
     np.testing.assert_allclose(far[0], 0.1 * u_nom, atol=1e-8)
 
 
+def test_cbf_returns_a_nominal_that_meets_every_barrier_as_the_qp_would():
+    """No QP where the nominal is feasible: the same command OSQP finds, to its tolerance."""
+    sc = fe.get_scenario("Formation-StaticObstacle-v0")
+    filt = CBFSafetyFilter(sc)
+    p = sc.formation.offsets + np.array([11.0, 0.0])
+    v = np.tile([1.0, 0.0], (10, 1))
+    ob = [np.array([[15.0, -0.3]]), np.zeros((1, 2)), np.array([1.5]), np.array([True])]
+    u_nom = np.tile([-0.5, 0.2], (10, 1))                   # braking, off to one side: meets them all
+    i, j, n, b = filt._barrier_arrays(p, v, *ob)
+    assert b.size > 0                                        # barriers there, none binding
+    u, slack = filt.filter(p, v, *ob, u_nom)
+    assert u is not None and slack == 0.0
+    np.testing.assert_array_equal(u, u_nom)
+    G = np.zeros((b.size, 20))
+    for r in range(b.size):
+        G[r, 2 * i[r]:2 * i[r] + 2] = -n[r]
+        if j[r] < 0:
+            G[r, 2 * (-j[r] - 1):2 * (-j[r] - 1) + 2] = n[r]
+    import scipy.sparse as sparse
+
+    x = filt._solve(sparse.identity(20, format="csc"), -u_nom.ravel(), G, -b, np.full(20, sc.u_max))
+    np.testing.assert_allclose(x.reshape(10, 2), u_nom, atol=1e-7)
+
+
 def test_cbf_stops_a_vehicle_short_of_an_obstacle_it_is_driven_into():
     sc = fe.Scenario(id="Formation-CBFWall-v0", formation=fe.Formation([[0.0, 0.0]], []),
                      reference=fe.StraightLine((0.0, 0.0), (2.0, 0.0)),

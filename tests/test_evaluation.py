@@ -52,7 +52,7 @@ def test_a_resumed_run_gives_the_same_table_as_an_uninterrupted_one(tmp_path):
 
     calls = {"n": 0}
 
-    def flaky(sc, seed):  # dies on the fourth episode, as a killed run would (call 1: the up-front build)
+    def flaky(sc, seed):  # dies building its last episode, as a killed run would (call 1: the up-front build)
         calls["n"] += 1
         if calls["n"] == 5:
             raise _Interrupt
@@ -62,7 +62,9 @@ def test_a_resumed_run_gives_the_same_table_as_an_uninterrupted_one(tmp_path):
         evaluate({"nash": lambda sc, seed: fe.make_policy("nash", sc, seed), "random": flaky}, TINY, [3, 4],
                  tmp_path / "b", figures=False, progress=False)
     path = tmp_path / "b" / "episodes.jsonl"
-    assert len(read_rows(path)) == len(full) - 1        # everything before the killed episode was kept
+    # every task before the killed one was kept (a task: one policy on one scenario, its seeds as one
+    # batch; the killed one had two episodes)
+    assert len(read_rows(path)) == len(full) - 2
     with path.open("a") as fh:                   # and was killed halfway through writing a row
         fh.write('{"policy": "nash", "scen')
     resumed = evaluate(policies, TINY, [3, 4], tmp_path / "b", figures=False, progress=False)

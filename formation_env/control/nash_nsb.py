@@ -175,6 +175,7 @@ class NashNSBBCPolicy(Policy):
     """
 
     description = "Nash + NSB (the thesis's controller)"
+    batches_rows = True
 
     def __init__(self, scenario, avoid: str | None = None, *, params: NashNSBParams | None = None,
                  nsb: NSBParams | None = None, saturate: bool | None = None) -> None:

@@ -79,6 +79,13 @@ class Policy(abc.ABC):
 
     #: short description shown in the evaluation reports
     description = ""
+    #: whether one policy may serve a batch of the suite's perturbed seeds: it acts on each row
+    #: of a batch exactly as on that row alone (no random draws or memory shared across rows, no
+    #: batch-size-dependent arithmetic) and is built from the scenario's team, reference and
+    #: weights only (not its obstacles, noise or the seed). Else every seed gets its own
+    #: policy, called on its own row (:func:`formation_env.simulate_batch`). Checked for the
+    #: built-in policies by ``tests/test_simulate_batch.py``.
+    batches_rows: bool = False
     #: BLAS threads a call on 64 states or more may use (None: as BLAS is set;
     #: :mod:`formation_env.threads`)
     blas_threads: int | None = DEFAULT_BLAS_THREADS

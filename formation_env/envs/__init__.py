@@ -5,6 +5,6 @@
   episode end, infos) every front end calls;
 * :mod:`.observations`: the local observation of each vehicle (a new feature goes here);
 * :mod:`.pettingzoo_env`, :mod:`.gym_env`, :mod:`.vector_env`: PettingZoo, Gymnasium and
-  batched vector front ends; :mod:`.simulate`: one recorded episode under a policy;
+  batched vector front ends; :mod:`.simulate`: recorded episodes under a policy (one, or a batch of seeds);
 * :mod:`.rendering`: frames, imported lazily.
 """

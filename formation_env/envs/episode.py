@@ -90,13 +90,13 @@ class Episodes:
         return self.obs_layout.from_geometry(c.geometry(), c.v, ov, c.obs_radius, pres, c.surfaces(), p=c.p)
 
     # ------------------------------------------------------------------ transitions
-    def reset(self, rows=None, seeds=None, rngs=None) -> None:
+    def reset(self, rows=None, seeds=None, rngs=None, scenarios=None) -> None:
         """Start new episodes in ``rows`` (all by default); see :meth:`BatchCore.reset`."""
         with blas_limit(self.options.blas_threads, self.core.B):
-            self._reset(rows, seeds, rngs)
+            self._reset(rows, seeds, rngs, scenarios)
 
-    def _reset(self, rows, seeds, rngs) -> None:
-        self.core.reset(rows, seeds, rngs)
+    def _reset(self, rows, seeds, rngs, scenarios=None) -> None:
+        self.core.reset(rows, seeds, rngs, scenarios)
         if rows is None and self.reference is not None:
             self.reference.reset()
         self.started = True

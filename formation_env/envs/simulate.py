@@ -8,12 +8,14 @@ recorded player costs are the negated sum of the environments' rewards.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from .._validate import fits_in_memory, seed_value
-from ..control.policy import OldSignalNames, as_policy
+from ..control.policy import OldSignalNames, PolicyStep, as_policy
+from ..errors import InvalidArgumentError
 from ..scenarios.registry import resolve_scenario
 from ..sim.metrics import compute_metrics
 from ..sim.scenario import Scenario
@@ -81,56 +83,136 @@ def simulate(scenario, policy, seed: int | None = 0) -> SimulationResult:
     seed : int or None
         Seeds the episode's random parts (random obstacles, initial noise).
     """
-    sc = resolve_scenario(scenario)
-    seed = seed_value("seed", seed)
+    return simulate_batch(scenario, policy, [seed_value("seed", seed)])[0]
+
+
+def simulate_batch(scenario, policy, seeds: Sequence[int | None]) -> list[SimulationResult]:
+    """Simulate one episode per seed, all as one batch of the core: each equal to :func:`simulate`'s.
+
+    The rows step together (one call of the policy for all of them, one step of the core);
+    each row's result is bit for bit the one ``simulate`` records for its seed, policy and
+    scenario (``tests/test_simulate_batch.py``), only faster.
+
+    Parameters
+    ----------
+    scenario : str, Scenario, or a list or tuple of Scenario (one per seed)
+        One scenario for every row, or each row's own: versions of one scenario that differ
+        in their obstacles and initial noise only (:data:`~formation_env.sim.core.ROW_FIELDS`,
+        e.g. the suite's perturbed seeds).
+    policy : Policy, callable, or a list or tuple of Policy (one per seed)
+        One policy acting on all rows at once (it must act on each row of a batch as on that
+        row alone: the reference controller and the batched baselines do), or each row's own,
+        called on its row alone (a policy drawing random numbers, one whose batch changes its
+        arithmetic, or one built for each row's scenario).
+    seeds : sequence of int or None
+        One per row.
+
+    Returns
+    -------
+    list of SimulationResult
+        One per seed, in order. ``policy_seconds_per_step`` of a shared policy is its median
+        call time divided by the number of rows.
+    """
+    if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__len__"):
+        raise InvalidArgumentError(f"seeds must be a sequence of seeds (one per episode), got {seeds!r}")
+    seeds = [seed_value("seed", s) for s in seeds]
+    B = len(seeds)
+    if B == 0:
+        raise InvalidArgumentError("seeds is empty: give at least one seed")
+    if not isinstance(scenario, (list, tuple)):
+        scenarios = [resolve_scenario(scenario)] * B
+    else:
+        scenarios = [resolve_scenario(x) for x in scenario]
+        if len(scenarios) != B:
+            raise InvalidArgumentError(f"scenario gives {len(scenarios)} scenarios for {B} seeds: give one "
+                                       "scenario, or one per seed")
+    sc = scenarios[0]
     N, m, S, K = sc.formation.n_vehicles, sc.formation.dim, sc.n_steps, sc.n_obstacle_slots
-    fits_in_memory(f"simulate({sc.id!r}) over {S:,} steps", 8 * S * (8 * N * m + 3 * K * m + 3 * N + N * (N + K)),
-                   "shorten the scenario's duration, or step an environment instead (it keeps no history)")
-    policy = as_policy(policy, sc, "simulate")
-    ep = Episodes(sc, 1, EnvOptions(collision_penalty=0.0, reference_info=False))
-    ep.reset(seeds=[seed])
+    fits_in_memory(f"simulate({sc.id!r}) of {B} episode(s) over {S:,} steps",
+                   8 * B * S * (8 * N * m + 3 * K * m + 3 * N + N * (N + K)),
+                   "shorten the scenario's duration, run fewer seeds at once, or step an environment "
+                   "instead (it keeps no history)")
+    if isinstance(policy, (list, tuple)):
+        if len(policy) != B:
+            raise InvalidArgumentError(f"policy gives {len(policy)} policies for {B} seeds: give one policy, "
+                                       "or one per seed")
+        policies = [as_policy(pol, row, "simulate") for pol, row in zip(policy, scenarios, strict=True)]
+        shared = None
+    else:
+        shared = as_policy(policy, sc, "simulate")
+        policies = [shared]
+    ep = Episodes(sc, B, EnvOptions(collision_penalty=0.0, reference_info=False))
+    ep.reset(seeds=seeds, scenarios=None if all(x is sc for x in scenarios) else scenarios)
     core = ep.core
     real = core.realized[0]
     f = real.formation
     N, m, S, K = f.n_vehicles, f.dim, core.max_episode_steps, core.K
     t = np.arange(S + 1) * real.dt
-    p, v = np.zeros((S + 1, N, m)), np.zeros((S + 1, N, m))
-    p_d, v_d = np.zeros((S + 1, N, m)), np.zeros((S + 1, N, m))
-    obs_p, present = np.zeros((S + 1, K, m)), np.zeros((S + 1, K), bool)
-    u, u_nom = np.zeros((S, N, m)), np.zeros((S, N, m))
-    active, sat = np.zeros((S, N), bool), np.zeros((S, N), bool)
-    tasks = None                                         # (S, N, T), T known at the first call
-    costs, seconds = np.zeros(N), np.zeros(S)
-    policy.reset()
+    p, v = np.zeros((S + 1, B, N, m)), np.zeros((S + 1, B, N, m))
+    p_d, v_d = np.zeros((S + 1, B, N, m)), np.zeros((S + 1, B, N, m))
+    obs_p, present = np.zeros((S + 1, B, K, m)), np.zeros((S + 1, B, K), bool)
+    u, u_nom = np.zeros((S, B, N, m)), np.zeros((S, B, N, m))
+    active, sat = np.zeros((S, B, N), bool), np.zeros((S, B, N), bool)
+    tasks = None                                         # (S, B, N, T), T known at the first call
+    costs, seconds = np.zeros((B, N)), np.zeros((S, B))
+    for pol in policies:
+        pol.reset()
 
     def record(k):
-        p[k], v[k] = core.p[0], core.v[0]
+        p[k], v[k] = core.p, core.v
         pd, vd, _ = core.desired()
-        p_d[k], v_d[k] = pd[0], vd[0]
+        p_d[k], v_d[k] = pd, vd
         op, _, pres = core.obstacles()
-        obs_p[k], present[k] = op[0], pres[0]
+        obs_p[k], present[k] = op, pres
 
     for k in range(S):
         record(k)
         state = ep.state()
-        t0 = time.perf_counter()
-        out = policy.act(state)
-        seconds[k] = time.perf_counter() - t0
-        u_nom[k], active[k], sat[k] = out.u_nominal[0], out.safety_active[0], out.saturated[0]
+        if shared is not None:
+            t0 = time.perf_counter()
+            out = shared.act(state)
+            seconds[k] = (time.perf_counter() - t0) / B
+        else:
+            outs = []
+            for b, pol in enumerate(policies):
+                t0 = time.perf_counter()
+                outs.append(pol.act(state[b:b + 1]))
+                seconds[k, b] = time.perf_counter() - t0
+            out = _stack(outs)
+        u_nom[k], active[k], sat[k] = out.u_nominal, out.safety_active, out.saturated
         flags = out.safety_active[:, :, None] if out.task_active is None else out.task_active
         if tasks is None:
-            tasks = np.zeros((S,) + flags.shape[1:], bool)
-        tasks[k] = flags[0]
+            tasks = np.zeros((S,) + flags.shape, bool)
+        tasks[k] = flags
         rewards, _, _ = ep.step(out.u, what=f"the policy's action at step {k}")   # checked: finite, within ±u_max
-        u[k] = ep.infos["applied_action"][0]
-        costs -= rewards[0]                              # no collision penalty: the players' running costs
+        u[k] = ep.infos["applied_action"]
+        costs -= rewards                                 # no collision penalty: the players' running costs
     record(S)
-    radius = core.obs_radius[0].copy()
-    d = policy.safety_radius(radius)
-    metrics = compute_metrics(t=t, p=p, u=u, p_ref_leader=p_d[:, f.leader], formation=f,
-                              vehicle_radius=real.vehicle_radius, obs_p=obs_p, obs_r=radius,
-                              obs_present=present, safety_active=active, saturated=sat, dt=real.dt,
-                              task_active=tasks)
-    return SimulationResult(real, t, p, v, p_d, v_d, u, u_nom, active, sat, obs_p, present, radius,
-                            None if d is None else np.asarray(d, float), metrics, costs,
-                            float(np.median(seconds)), str(policy.name), task_active=tasks)
+    results = []
+    for b in range(B):
+        real = core.realized[b]
+        pol = policies[0 if shared is not None else b]
+        radius = core.obs_radius[b].copy()
+        d = pol.safety_radius(radius)
+        row = [np.ascontiguousarray(x[:, b]) for x in (p, v, p_d, v_d, u, u_nom, active, sat, obs_p, present, tasks)]
+        rp, rv, rpd, rvd, ru, run, ract, rsat, robs, rpres, rtasks = row
+        metrics = compute_metrics(t=t, p=rp, u=ru, p_ref_leader=rpd[:, f.leader], formation=f,
+                                  vehicle_radius=real.vehicle_radius, obs_p=robs, obs_r=radius,
+                                  obs_present=rpres, safety_active=ract, saturated=rsat, dt=real.dt,
+                                  task_active=rtasks)
+        results.append(SimulationResult(real, t, rp, rv, rpd, rvd, ru, run, ract, rsat, robs, rpres, radius,
+                                        None if d is None else np.asarray(d, float), metrics, costs[b].copy(),
+                                        float(np.median(seconds[:, b])), str(pol.name), task_active=rtasks))
+    return results
+
+
+def _stack(steps: list[PolicyStep]) -> PolicyStep:
+    """One batched PolicyStep of the single-row steps of each row's own policy."""
+    kinds = {None if s.task_active is None else s.task_active.shape[1:] for s in steps}
+    if len(kinds) > 1:
+        raise InvalidArgumentError(f"the rows' policies report their safety tasks differently "
+                                   f"({sorted(map(str, kinds))}): give the rows policies of one kind")
+    cat = np.concatenate
+    return PolicyStep(u=cat([s.u for s in steps]), u_nominal=cat([s.u_nominal for s in steps]),
+                      safety_active=cat([s.safety_active for s in steps]), saturated=cat([s.saturated for s in steps]),
+                      task_active=None if kinds == {None} else cat([s.task_active for s in steps]))

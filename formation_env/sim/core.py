@@ -14,6 +14,9 @@ batch-size-specialised kernels are in :mod:`formation_env.sim.fastpaths`.
 
 from __future__ import annotations
 
+import dataclasses
+import sys
+
 import numpy as np
 
 from .._validate import fits_in_memory, integer, real_array, seed_value
@@ -24,6 +27,10 @@ from .fastpaths import PAIRWISE_MAX_VEHICLES, EdgeRows, nearest_vehicle_distance
 from .geometry import Geometry, geometry, norm, surface_distances
 from .scenario import Scenario
 from .state import StateLayout
+
+#: what a row's scenario may change against the batch's (:meth:`BatchCore.reset`): the parts a
+#: suite seed perturbs (the obstacles, drawn or placed, and the initial noise)
+ROW_FIELDS = frozenset({"obstacles", "random_obstacles", "init_noise"})
 
 
 class BatchCore:
@@ -77,14 +84,22 @@ class BatchCore:
         self._obs_table: tuple | None = None    # one row's obstacles at every step (reset clears it)
 
     # ------------------------------------------------------------------ episodes
-    def reset(self, rows=None, seeds=None, rngs=None) -> None:
+    def reset(self, rows=None, seeds=None, rngs=None, scenarios=None) -> None:
         """Start new episodes in ``rows`` (all by default).
 
         ``seeds`` (one per row, or None) create each row's generator anew; a row without a
         seed keeps its generator (a fresh, unseeded one the first time). ``rngs`` hands in
-        generators directly (the Gymnasium env passes its ``np_random``).
+        generators directly (the Gymnasium env passes its ``np_random``). ``scenarios`` (one
+        per row) draws a row's episode from another version of the core's scenario, one that
+        differs in :data:`ROW_FIELDS` only (the suite's perturbed seeds run as one batch).
         """
         rows = np.arange(self.B) if rows is None else np.atleast_1d(rows)
+        if scenarios is not None:
+            if len(scenarios) != len(rows):
+                raise InvalidArgumentError(f"scenarios must give one scenario per row reset ({len(rows)}), "
+                                           f"got {len(scenarios)}")
+            for sc in scenarios:
+                self.check_row_scenario(sc)
         for n, row in enumerate(rows):
             if rngs is not None:
                 self.rngs[row] = rngs[n]
@@ -93,7 +108,8 @@ class BatchCore:
             elif self.rngs[row] is None:
                 self.rngs[row] = np.random.default_rng()
             rng = self.rngs[row]
-            sc = self.realized[row] = self.scenario.realize(rng)
+            base = self.scenario if scenarios is None else scenarios[n]
+            sc = self.realized[row] = base.realize(rng)
             self.p[row], self.v[row] = sc.initial_state(rng)
             arr = obstacle_arrays.stack(sc.obstacles, self.m)
             self.obs_center[row], self.obs_velocity[row] = arr["center"], arr["velocity"]
@@ -101,6 +117,25 @@ class BatchCore:
             self.steps[row] = 0
         self._memo = {}
         self._obs_table = None
+
+    def check_row_scenario(self, scenario) -> None:
+        """Refuse a row's scenario that differs from the core's in more than :data:`ROW_FIELDS`.
+
+        Everything else (the team, the reference, dt, the weights, the obstacle slots) is the
+        core's for every row: its tables and costs are computed once for the batch.
+        """
+        if not isinstance(scenario, Scenario):
+            raise ArgumentTypeError(f"a row's scenario must be a Scenario, got {type(scenario).__name__}")
+        mine = self.scenario
+        if scenario.n_obstacle_slots != mine.n_obstacle_slots:
+            raise InvalidArgumentError(f"a row's scenario has {scenario.n_obstacle_slots} obstacle slots, the batch's "
+                                       f"{mine.id!r} has {mine.n_obstacle_slots}: rows of one batch share their slots")
+        for f in dataclasses.fields(Scenario):
+            a, b = getattr(scenario, f.name), getattr(mine, f.name)
+            if f.name not in ROW_FIELDS and not _same(a, b):
+                raise InvalidArgumentError(
+                    f"a row's scenario differs from the batch's {mine.id!r} in {f.name!r} ({a!r} vs {b!r}); rows of "
+                    f"one batch may differ in {sorted(ROW_FIELDS)} only: run other scenarios in batches of their own")
 
     @property
     def t(self) -> np.ndarray:
@@ -235,3 +270,10 @@ class BatchCore:
         g = self.geometry()
         return norm(g.pos_err) if g.slot_dist is None else g.slot_dist
 
+
+def _same(a, b) -> bool:
+    """Whether two scenario fields are equal in every entry (their full reprs; arrays in full)."""
+    if a is b:
+        return True
+    with np.printoptions(threshold=sys.maxsize, floatmode="unique"):
+        return repr(a) == repr(b)

@@ -1,12 +1,12 @@
 """Engines: who runs a suite's episodes. Here, in worker processes of this machine, or on Ray.
 
 A suite's grid is cut into :class:`Task` s, each one policy spec on one scenario for a run of
-seeds, so that a worker builds each policy (and solves each game: the gains are cached per
-process) once for many episodes. An engine runs tasks and yields each task's rows as it
+seeds, which a worker runs as one batch of the core (:func:`~.episode.run_episodes`: one policy
+call per step for all seeds where the policy allows it). An engine runs tasks and yields each task's rows as it
 finishes, in whatever order; :func:`formation_env.suite.evaluate.evaluate` writes them as they
 arrive, so a killed run keeps every finished task and resumes on any engine.
 
-* :class:`LocalEngine` ``(workers=1)``: one worker runs in this process, episode by episode
+* :class:`LocalEngine` ``(workers=1)``: one worker runs in this process, task by task
   (release 0.1's behaviour, and the only engine that takes policy *factories*); more start
   worker processes (``spawn``: nothing inherited but the arguments).
 * ``ray`` (:class:`scaleout.ray_engine.RayEngine`, outside this package, found by the entry
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from .._validate import integer
 from ..errors import InvalidArgumentError
 from ..sim.scenario import Scenario
-from .episode import Perturbation, episode
+from .episode import Perturbation, episodes
 
 #: environment variables that hold a worker to one thread (read when a library loads)
 ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -50,16 +50,15 @@ class Task:
     scenario: Scenario | None = None   # travels only for a scenario registered in the caller alone
 
 
-def task_rows(task: Task) -> Iterator[dict]:
-    """The rows of a task's episodes, one by one."""
-    for seed in task.seeds:
-        yield episode(task.policy, task.scenario_id, seed, task.perturbation, scenario=task.scenario)
+def task_rows(task: Task) -> list[dict]:
+    """The rows of a task's episodes, its seeds run as one batch (:func:`~.episode.episodes`)."""
+    return episodes(task.policy, task.scenario_id, task.seeds, task.perturbation, scenario=task.scenario)
 
 
 def run_task(task: Task) -> list[dict]:
     """The rows of a task's episodes (what a worker runs)."""
     one_thread()
-    return list(task_rows(task))
+    return task_rows(task)
 
 
 def one_thread() -> None:
@@ -134,11 +133,12 @@ class LocalEngine:
         return self.workers
 
     def run(self, tasks: list[Task]) -> Iterator[list[dict]]:
-        """Each task's rows as it finishes (in this process: each episode's row as it ends)."""
+        """Each task's rows as it finishes."""
         if self.workers == 1:
             for task in tasks:
                 with single_threaded():  # the policies were built before: torch, if used, is loaded
-                    yield from ([row] for row in task_rows(task))
+                    rows = task_rows(task)
+                yield rows
             return
         import multiprocessing
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait

@@ -1,25 +1,26 @@
-"""One evaluation episode as a function of names: what every engine maps over a suite's grid.
+"""Evaluation episodes as functions of names: what every engine maps over a suite's grid.
 
 :func:`episode` takes a policy *spec* (``"nash-nsb-all"``, ``"mine=sb3:run/model.zip"``), a
 scenario ID, a seed and a :class:`Perturbation`, all plain picklable values, and builds the
 policy inside whichever process runs it (a worker of this machine, a Ray worker on another),
 so no policy object ever travels. Its row keeps what the episode *did* (the metrics, the
 players' costs: the same on every run of the same platform) apart from how long it *took*
-(``row["timing"]``: depends on the machine and its load).
+(``row["timing"]``: depends on the machine and its load). :func:`episodes` runs the seeds of one
+policy on one scenario as one batch of the core (each row equal to :func:`episode`'s).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from .._validate import at_most, positive
 from ..control.registry import make_policy, parse_policy_spec
-from ..envs.simulate import SimulationResult, simulate
+from ..envs.simulate import SimulationResult, simulate_batch
 from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..scenarios import get_scenario
 from ..sim.obstacles import Obstacle
@@ -118,19 +119,38 @@ def run_episode(label: str, factory: Callable, scenario_id: str, seed: int, pert
     ``scenario`` replaces the registry's ``scenario_id`` (for one registered only in the
     calling process); the row still names ``scenario_id``.
     """
+    return run_episodes(label, factory, scenario_id, [seed], perturbation, scenario)[0]
+
+
+def run_episodes(label: str, factory: Callable, scenario_id: str, seeds: Sequence[int], perturbation: Perturbation,
+                 scenario: Scenario | None = None) -> list[tuple[dict, SimulationResult]]:
+    """The episodes of one policy on one scenario over ``seeds``, as one batch: rows and recorded runs.
+
+    Each seed's policy is built as for one episode. Where every one of them serves a batch
+    (:attr:`Policy.batches_rows`) and they are alike (the same :func:`policy_settings`), the
+    first acts on all rows at once; else each acts on its own row. Either way every row is
+    the one :func:`run_episode` gives for its seed, bit for bit
+    (:func:`formation_env.simulate_batch`); ``timing`` is the batch's, shared out per episode.
+    """
     t0 = time.perf_counter()
     base = get_scenario(scenario_id) if scenario is None else scenario
-    sc = perturbation.apply(base, seed)
-    policy = factory(sc, seed)
-    res = simulate(sc, policy, seed=int(seed))
-    row = {"policy": label, "scenario": scenario_id, "seed": int(seed), "policy_settings": policy_settings(policy)}
-    row.update({k: (v if isinstance(v, int) else float(v)) for k, v in res.metrics.items()})
-    row["player_costs"] = [float(x) for x in res.player_costs]
-    row["cost_total"] = float(np.sum(res.player_costs))
-    row["steps"] = int(len(res.t) - 1)
-    row[TIMING] = {"policy_ms_per_step": 1e3 * res.policy_seconds_per_step,
-                   "episode_seconds": time.perf_counter() - t0}
-    return row, res
+    seeds = [int(s) for s in seeds]
+    scenarios = [perturbation.apply(base, s) for s in seeds]
+    policies = [factory(sc, s) for sc, s in zip(scenarios, seeds, strict=True)]
+    settings = [policy_settings(pol) for pol in policies]
+    shared = all(getattr(pol, "batches_rows", False) for pol in policies) and len(set(settings)) == 1
+    results = simulate_batch(scenarios, policies[0] if shared else policies, seeds)
+    seconds = (time.perf_counter() - t0) / len(seeds)
+    out = []
+    for seed, setting, res in zip(seeds, settings, results, strict=True):
+        row = {"policy": label, "scenario": scenario_id, "seed": seed, "policy_settings": setting}
+        row.update({k: (v if isinstance(v, int) else float(v)) for k, v in res.metrics.items()})
+        row["player_costs"] = [float(x) for x in res.player_costs]
+        row["cost_total"] = float(np.sum(res.player_costs))
+        row["steps"] = int(len(res.t) - 1)
+        row[TIMING] = {"policy_ms_per_step": 1e3 * res.policy_seconds_per_step, "episode_seconds": seconds}
+        out.append((row, res))
+    return out
 
 
 def episode(policy: str, scenario_id: str, seed: int, perturbation: Perturbation | None = None, *,
@@ -161,10 +181,17 @@ def episode(policy: str, scenario_id: str, seed: int, perturbation: Perturbation
         apart, ``timing``: ``policy_ms_per_step`` (median wall time of a call) and
         ``episode_seconds``. Everything but ``timing`` is a function of the arguments.
     """
+    factory, label, perturbation = _named(policy, [seed], perturbation)
+    return run_episode(label, factory, scenario_id, int(seed), perturbation, scenario)[0]
+
+
+def _named(policy, seeds, perturbation) -> tuple[Callable, str, Perturbation]:
+    """The factory and label of a policy spec and the perturbation, each argument checked."""
     if not isinstance(policy, str):
         raise InvalidArgumentError(f"policy must be a spec string like 'nash-nsb-all', got {type(policy).__name__}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InvalidArgumentError(f"seed must be an int >= 0, got {seed!r}")
+    for seed in seeds:
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise InvalidArgumentError(f"seed must be an int >= 0, got {seed!r}")
     label, _, _ = parse_policy_spec(policy)
     perturbation = Perturbation() if perturbation is None else perturbation
     if not isinstance(perturbation, Perturbation):
@@ -173,4 +200,20 @@ def episode(policy: str, scenario_id: str, seed: int, perturbation: Perturbation
     def factory(sc, s):
         return make_policy(policy, sc, s)
 
-    return run_episode(label, factory, scenario_id, int(seed), perturbation, scenario)[0]
+    return factory, label, perturbation
+
+
+def episodes(policy: str, scenario_id: str, seeds: Sequence[int], perturbation: Perturbation | None = None, *,
+             scenario: Scenario | None = None) -> list[dict]:
+    """The rows of :func:`episode` for each of ``seeds``, run as one batch (:func:`run_episodes`).
+
+    Arguments as :func:`episode`'s, with a sequence of seeds; the rows come in their order and
+    equal :func:`episode`'s in everything but ``timing``.
+    """
+    if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__iter__"):
+        raise InvalidArgumentError(f"seeds must be a sequence of ints >= 0, got {seeds!r}")
+    seeds = list(seeds)
+    if not seeds:
+        raise InvalidArgumentError("seeds is empty: give at least one seed")
+    factory, label, perturbation = _named(policy, seeds, perturbation)
+    return [row for row, _ in run_episodes(label, factory, scenario_id, seeds, perturbation, scenario)]

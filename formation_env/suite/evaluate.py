@@ -47,8 +47,8 @@ from ..control.registry import describe_policy, make_policy, parse_policy_spec
 from ..errors import InvalidArgumentError
 from ..progress import Progress
 from ..scenarios import get_scenario
-from .engines import LocalEngine, make_tasks
-from .episode import Perturbation, policy_settings, run_episode, timing
+from .engines import LocalEngine, make_tasks, single_threaded
+from .episode import Perturbation, policy_settings, run_episode, run_episodes, timing
 
 #: the most episodes one suite folder takes (its rows are held in memory: ~3 kB each)
 MAX_EPISODES = 2_000_000
@@ -276,8 +276,11 @@ def _rows(policies: Mapping[str, Callable], todo: list, perturbation: Perturbati
             f"{[n for n, s in specs.items() if s is None]} are factories of this process (register them "
             "with formation_env.register_policy, or run with one local worker)")
     if in_process and None in specs.values():
-        for name, sid, seed in todo:
-            yield [run_episode(name, policies[name], sid, seed, perturbation)[0]]
+        # factories of this process: the tasks' cut, each task's seeds as one batch
+        for task in make_tasks(todo, {name: name for name in policies}, perturbation, 1):
+            with single_threaded():
+                yield [row for row, _ in run_episodes(task.policy, policies[task.policy], task.scenario_id,
+                                                      task.seeds, perturbation)]
         return
     scenarios = {sid: get_scenario(sid) for _, sid, _ in todo}    # sent along: workers need no registry
     yield from engine.run(make_tasks(todo, specs, perturbation, engine.parallelism(), scenarios))
