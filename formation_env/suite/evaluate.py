@@ -12,7 +12,8 @@ Output in ``out/``:
   metrics of :mod:`formation_env.sim.metrics`, each player's game cost ``player_costs`` (J_i)
   and their sum ``cost_total``, ``policy_settings`` (the policy's class and settings,
   :func:`policy_settings`), and apart from these results ``timing`` (``policy_ms_per_step``,
-  the median wall time of one policy call, and ``episode_seconds``). A row is
+  the median wall time of one policy call per episode, and ``episode_seconds``, the task's
+  wall time per episode: a task's seeds run as one batch). A row is
   :func:`formation_env.suite.episode.episode` of its policy spec, scenario and seed; rows come
   in the order an engine (:mod:`formation_env.suite.engines`) finishes them.
   ``Infinity`` stands for "never" (recovery) and "nothing there" (clearances). A resumed run
@@ -415,7 +416,9 @@ def summarize(rows: Sequence[dict], descriptions: Mapping[str, str] | None = Non
     for sid in scenarios:
         lines += [f"\n## {sid}\n"]
         lines += _table({p: groups.get((p, sid), []) for p in policies}, "policy")
-    lines += ["\n## Wall time per policy call (this machine; not part of the comparison)\n",
+    lines += ["\n## Wall time per policy call and episode (this machine; not part of the comparison)\n",
+              "A policy serving a batch of seeds in one call is charged the call's time divided by the "
+              "batch's rows.\n",
               "| policy | median [ms] | 90th percentile [ms] |", "|---|---:|---:|"]
     for p in policies:
         t = [timing(r) for r in rows if r["policy"] == p]
