@@ -9,8 +9,14 @@ Cases, all with 10 agents, interleaved and repeated (medians reported):
   one moving obstacle), with the options a user gets by default (``reference_info`` off
   unless asked for, so the reference runs once, in the loop); and at the largest B, random
   actions with ``reference_info=True`` (the reference's action computed for the infos);
+* whole episodes one at a time: ``formation_env.simulate`` with the reference (and with zero
+  actions) against navground's C++ ``world.run`` of the same team with ORCA and the moving
+  obstacle (:func:`navground_world`), 400 steps of 0.1 s each;
 * MPE2 ``simple_spread_v3`` and ``simple_formation_v1`` (N = 10, continuous actions), one env;
 * VMAS ``navigation`` (n_agents = 10) on the CPU at each B;
+* JaxMARL's MPE ``simple_spread`` (10 agents, continuous actions) at each B: a jitted vmapped
+  step per call, and a jitted ``lax.scan`` of 100 vmapped steps per call (its compile time
+  excluded from the rate and reported apart);
 * a plain numpy floor at the largest B: 10 double integrators per copy, a gain matmul and
   obstacle distances, nothing else.
 
@@ -19,7 +25,9 @@ Each case is timed next to the peers it is compared to, in an order that flips e
 a ratio is the median over repeats of the two rates measured in the same repeat (the speed of
 this kind of machine drifts by up to 2x over tens of seconds, which a ratio of medians taken
 far apart in time does not cancel).
-Needs the ``bench`` extra (vmas, mpe2) for the peers; missing peers are skipped.
+Needs the ``bench`` extra (vmas, mpe2, jaxmarl, navground) for the peers; missing peers are
+skipped. The BLAS pools and their threads are reported (threadpoolctl): formation_env runs with
+BLAS as loaded (its ``blas_threads`` options unset), JaxMARL with XLA's own pool.
 """
 
 from __future__ import annotations
@@ -161,6 +169,113 @@ def vmas_case(B: int):
     return step
 
 
+#: JaxMARL's compile times [s] (first two calls: its state's weak types compile a second time),
+#: excluded from the rates and reported apart
+COMPILE: dict[str, float] = {}
+SCAN_STEPS = 100  # env steps per call of the fused scan
+
+
+def jaxmarl_case(B: int, fused: bool, name: str):
+    """JaxMARL's MPE ``simple_spread`` (10 agents, 10 landmarks, continuous actions), B copies.
+
+    ``fused``: ``SCAN_STEPS`` steps per call in one jitted ``lax.scan`` of the vmapped step;
+    else one jitted vmapped step per call. Actions are drawn once and reused.
+    """
+    import jax
+    import jaxmarl
+    from jaxmarl.environments.mpe.default_params import CONTINUOUS_ACT
+
+    env = jaxmarl.make("MPE_simple_spread_v3", num_agents=N, num_landmarks=N, action_type=CONTINUOUS_ACT)
+    keys = jax.random.split(jax.random.PRNGKey(0), B)
+    _, state = jax.vmap(env.reset)(keys)
+    acts = {a: jax.random.uniform(jax.random.PRNGKey(i), (B, 5)) for i, a in enumerate(env.agents)}
+    one = jax.vmap(env.step_env)
+    if fused:
+        def roll(st):
+            return jax.lax.scan(lambda x, _: (one(keys, x, acts)[1], None), st, None, length=SCAN_STEPS)[0]
+        call = jax.jit(roll)
+    else:
+        jitted = jax.jit(one)
+
+        def call(st):
+            return jitted(keys, st, acts)[1]
+    box = [state]
+    t0 = time.perf_counter()
+    for _ in range(2):
+        box[0] = call(box[0])
+    jax.block_until_ready(box[0])
+    COMPILE[name] = time.perf_counter() - t0
+
+    def step():
+        box[0] = call(box[0])
+        jax.block_until_ready(box[0])
+        return B * (SCAN_STEPS if fused else 1)
+
+    return step
+
+
+def navground_world():
+    """``Formation-MovingObstacle-v0``'s team in navground: 10 ORCA agents (omnidirectional,
+    1 m/s, each sensing 5 m around it) driving 40 m ahead from their slots, and a dummy agent
+    of the obstacle's radius and velocity crossing them."""
+    from navground import core, sim
+
+    import formation_env as fe
+
+    sc = fe.get_scenario(ID)
+    world = sim.World()
+    for x, y in sc.desired(0.0)[0]:
+        a = sim.Agent(radius=sc.vehicle_radius, kinematics=core.kinematics.OmnidirectionalKinematics(max_speed=2.0),
+                      behavior=core.behaviors.ORCABehavior(),
+                      task=sim.tasks.WaypointsTask([(float(x) + 40.0, float(y))], False, 0.2),
+                      state_estimations=[sim.state_estimations.BoundedStateEstimation(range=5.0)])
+        a.pose = core.Pose2((float(x), float(y)), 0.0)
+        a.behavior.optimal_speed = 1.0
+        a.behavior.safety_margin = 0.1
+        world.add_agent(a)
+    ob = sc.obstacles[0]
+    o = sim.Agent(radius=ob.radius, kinematics=core.kinematics.OmnidirectionalKinematics(max_speed=2.0),
+                  behavior=core.behaviors.DummyBehavior(),
+                  task=sim.tasks.WaypointsTask([tuple(map(float, ob.center + 40 * ob.velocity))], False, 0.2))
+    o.pose = core.Pose2(tuple(map(float, ob.center)), float(np.pi))
+    o.behavior.optimal_speed = float(np.linalg.norm(ob.velocity))
+    world.add_agent(o)
+    return world, sc.n_steps, sc.dt
+
+
+def navground_episode():
+    """One whole navground episode per call (world built, then ``world.run``: C++ throughout)."""
+    navground_world()                                           # import and check once
+
+    def step():
+        world, steps, dt = navground_world()
+        world.run(steps=steps, time_step=dt)
+        return steps
+
+    return step
+
+
+def fe_episode(reference: bool):
+    """One whole ``formation_env.simulate`` episode per call (recording and metrics included)."""
+    import formation_env as fe
+
+    sc = fe.get_scenario(ID)
+    policy = fe.NashNSBBCPolicy(sc) if reference else fe.make_policy("zero", sc)
+
+    def step():
+        fe.simulate(sc, policy, seed=0)
+        return sc.n_steps
+
+    return step
+
+
+def blas_info() -> list[dict]:
+    """The BLAS / OpenMP pools loaded, with their thread counts (threadpoolctl)."""
+    from threadpoolctl import threadpool_info
+
+    return [{k: d.get(k) for k in ("user_api", "internal_api", "version", "num_threads")} for d in threadpool_info()]
+
+
 def peak_memory_mb(B: int, reference: bool) -> float:
     """Peak Python/numpy allocation [MB] of building and stepping the vector env (tracemalloc)."""
     tracemalloc.start()
@@ -189,11 +304,17 @@ def main() -> None:
     groups = [{"formation_env PettingZoo, random": lambda: fe_parallel(False),
                "MPE2 simple_spread": lambda: mpe2_case("simple_spread_v3"),
                "formation_env PettingZoo, reference": lambda: fe_parallel(True),
-               "MPE2 simple_formation": lambda: mpe2_case("simple_formation_v1")}]
+               "MPE2 simple_formation": lambda: mpe2_case("simple_formation_v1")},
+              # whole episodes, one at a time: simulate with the reference against navground's C++ loop
+              {"formation_env simulate episode, reference": lambda: fe_episode(True),
+               "navground ORCA episode": navground_episode,
+               "formation_env simulate episode, zero": lambda: fe_episode(False)}]
     for B in sizes:
         group = {f"formation_env vector B={B}, random": lambda B=B: fe_vector(B, False),
                  f"VMAS navigation B={B}": lambda B=B: vmas_case(B),
-                 f"formation_env vector B={B}, reference": lambda B=B: fe_vector(B, True)}
+                 f"JaxMARL spread scan B={B}": lambda B=B: jaxmarl_case(B, True, f"JaxMARL spread scan B={B}"),
+                 f"formation_env vector B={B}, reference": lambda B=B: fe_vector(B, True),
+                 f"JaxMARL spread step B={B}": lambda B=B: jaxmarl_case(B, False, f"JaxMARL spread step B={B}")}
         if B == top:
             group[f"formation_env vector B={B}, random, reference_info=True"] = lambda B=B: fe_vector(B, False, True)
             group[f"numpy floor B={top}"] = lambda: numpy_floor(top)
@@ -205,7 +326,7 @@ def main() -> None:
             try:
                 made[name] = make()
             except ImportError as exc:
-                skipped.append(f"{name} ({exc.name} missing; pip install -e '.[bench]')")
+                skipped.append(f"{name} ({exc.name} missing; bash scripts/setup.sh bench)")
         steppers.append(made)
     names = [name for made in steppers for name in made]
     samples = {name: [] for name in names}
@@ -226,32 +347,48 @@ def main() -> None:
         return statistics.median(x / y for x, y in zip(samples[a], samples[b], strict=True))
 
     def fmt(x):
-        return "–" if x is None else f"{x:.1f}×"
+        if x is None:
+            return "–"
+        return f"{x:.1f}×" if x >= 1 else f"{x:.2g}×"
 
     ratios, of_medians = {}, {}
-    rows = ["| case | env steps/s (median) | min – max | vs MPE2 spread | vs VMAS same B | vs numpy floor |",
-            "|---|---:|---:|---:|---:|---:|"]
+    rows = ["| case | env steps/s (median) | min – max | vs MPE2 spread | vs navground ORCA | vs VMAS same B "
+            "| vs JaxMARL scan same B | vs numpy floor |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name in names:
         lo, hi = min(samples[name]), max(samples[name])
         B = next((B for B in sizes if f"vector B={B}," in name), None)
+        ours = name.startswith("formation_env")
         r = {"MPE2 simple_spread": ratio(name, "MPE2 simple_spread") if "PettingZoo" in name else None,
+             "navground ORCA": ratio(name, "navground ORCA episode") if ours and "episode" in name else None,
              "VMAS same B": ratio(name, f"VMAS navigation B={B}") if B else None,
+             "JaxMARL scan same B": ratio(name, f"JaxMARL spread scan B={B}") if B else None,
              "numpy floor": ratio(name, f"numpy floor B={top}") if B == top else None}
-        peers = {"MPE2 simple_spread": "MPE2 simple_spread", "VMAS same B": f"VMAS navigation B={B}",
+        peers = {"MPE2 simple_spread": "MPE2 simple_spread", "navground ORCA": "navground ORCA episode",
+                 "VMAS same B": f"VMAS navigation B={B}", "JaxMARL scan same B": f"JaxMARL spread scan B={B}",
                  "numpy floor": f"numpy floor B={top}"}
         if any(v is not None for v in r.values()):
             ratios[name] = {k: v for k, v in r.items() if v is not None}
             of_medians[name] = {k: med[name] / med[peers[k]] for k in ratios[name]}
         rows.append(f"| {name} | {med[name]:,.0f} | {lo:,.0f} – {hi:,.0f} | {fmt(r['MPE2 simple_spread'])} | "
-                    f"{fmt(r['VMAS same B'])} | {fmt(r['numpy floor'])} |")
+                    f"{fmt(r['navground ORCA'])} | {fmt(r['VMAS same B'])} | {fmt(r['JaxMARL scan same B'])} | "
+                    f"{fmt(r['numpy floor'])} |")
     print("\n".join(rows))
+    blas = blas_info()
+    print("\nthreads: " + ", ".join(f"{d['internal_api']} {d['version']}: {d['num_threads']}" for d in blas)
+          + " (threadpoolctl; formation_env's blas_threads option unset: BLAS as loaded); JaxMARL/XLA "
+          "uses its own thread pool")
+    if COMPILE:
+        print("JaxMARL compile (first two calls, excluded): "
+              + ", ".join(f"{k}: {v:.2f} s" for k, v in COMPILE.items()))
     print("\npeak memory (tracemalloc): " + ", ".join(f"{k}: {v:.0f} MB" for k, v in memory.items()))
     for s in skipped:
         print("skipped:", s)
     with open(args.json, "w") as fh:
         json.dump({"samples": samples, "median": med, "paired_ratio_median": ratios,
                    "ratio_of_medians": of_medians,
-                   "peak_memory_mb": memory, "skipped": skipped,
+                   "peak_memory_mb": memory, "skipped": skipped, "threads": blas,
+                   "jaxmarl_compile_seconds": COMPILE, "jaxmarl_scan_steps_per_call": SCAN_STEPS,
                    "repeats": args.repeats, "seconds": args.seconds, "machine": platform.platform(),
                    "python": platform.python_version()}, fh, indent=2)
     print(f"\nwrote {args.json}")

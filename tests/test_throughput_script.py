@@ -27,3 +27,20 @@ def test_throughput_script_runs_and_pairs_its_ratios(tmp_path):
     assert got["numpy floor"] == want
     for name, peers in data["paired_ratio_median"].items():   # only our cases have peers
         assert name.startswith("formation_env") and peers
+
+
+def test_throughput_runs_table_gives_median_and_range_over_runs(tmp_path):
+    files = []
+    for k, (rate, ratio) in enumerate([(100.0, 2.0), (300.0, 5.0), (200.0, 3.0)]):
+        f = tmp_path / f"run-{k}.json"
+        f.write_text(json.dumps({"median": {"ours": rate, "peer": 10.0},
+                                 "paired_ratio_median": {"ours": {"peer": ratio}}}))
+        files.append(str(f))
+    run = subprocess.run([sys.executable, "benchmarks/throughput_runs.py", *files, "--out", str(tmp_path / "t.md")],
+                         cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    assert "| ours | 200 (100 – 300) | peer | 3× | 2 – 5 | 3 |" in run.stdout
+    assert (tmp_path / "t.md").read_text() == run.stdout
+    bad = subprocess.run([sys.executable, "benchmarks/throughput_runs.py", str(tmp_path / "missing.json")],
+                         cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "cannot read run" in bad.stderr and "Traceback" not in bad.stderr

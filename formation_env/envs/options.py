@@ -34,8 +34,9 @@ class EnvOptions:
         Append a one-hot of the vehicle's index to each local observation.
     reference_info : bool or None
         Put the reference controller's action in the infos. It costs one controller call per
-        step (at B = 4,096 with random actions it made the vector env 27 times slower here;
-        README, Performance), so ``None`` (default) turns it on only when a reference is named
+        step (at B = 4,096 with random actions it made the vector env 23 times slower here, the
+        median of five runs; README, Performance), so ``None`` (default) turns it on only when a
+        reference is named
         (``reference`` or ``reference_avoid``); residual mode runs the reference, and fills the
         infos, either way.
     reference : Policy, str or None
