@@ -92,3 +92,21 @@ def test_episodes_by_name_equal_episode_by_name():
         episodes("nash", "Formation-MovingObstacle-v0", [])
     with pytest.raises(fe.InvalidArgumentError, match="seed must be an int"):
         episodes("nash", "Formation-MovingObstacle-v0", [0, -1])
+
+
+def test_the_switched_layer_gives_a_row_the_same_command_alone_and_in_a_batch():
+    """Rows whose stacked tasks are solved by a pseudo-inverse, in a batch padded wider than they are.
+
+    The switched layer pads every row's candidate tasks to the widest row of the call; the
+    pseudo-inverse of a zero-padded matrix differs from the unpadded one in rounding, so it is
+    taken on each row's own tasks (without that, this test fails: rows differ in the last bits).
+    """
+    base = fe.get_scenario("Formation-RandomObstacles-v0")
+    dense = dataclasses.replace(base, id="Formation-RandomObstaclesDenseTest-v0",
+                                random_obstacles=fe.RandomObstacles(count=6, gap=1.0))
+    params = fe.NashNSBParams(nsb=fe.NSBParams(activation="switched"))
+    seeds = list(range(8))
+    scs = [Perturbation().apply(dense, s) for s in seeds]
+    batch = fe.simulate_batch(scs, fe.NashNSBBCPolicy(scs[0], params=params), seeds)
+    for s in (0, 2, 6):
+        _same_run(batch[s], fe.simulate(scs[s], fe.NashNSBBCPolicy(scs[s], params=params), seed=s), f"seed {s}")

@@ -256,7 +256,7 @@ def nsb_command(p, v, u_nom, obs_p, obs_v, obs_present, safety_radius, active_pr
     out, act, sd = _nsb_rows(p.reshape(B * N, m)[rows], v.reshape(B * N, m)[rows],
                              u_nom.reshape(B * N, m)[rows], all_p[bb, slot], all_v[bb, slot], pres & valid, d,
                              np.take_along_axis(prev, slot, axis=1), np.take_along_axis(prev_side, slot, axis=1),
-                             params, hard)
+                             params, hard, cm.sum(axis=1))
     a.reshape(B * N, m)[rows] = out
     full_act = np.zeros((rows.size, K + V), bool)
     full_side = np.zeros((rows.size, K + V))
@@ -301,12 +301,13 @@ def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return out
 
 
-def _nsb_rows(p, v, u_nom, obs_p, obs_v, present, d, active_prev, side_prev, params: NSBParams, hard):
+def _nsb_rows(p, v, u_nom, obs_p, obs_v, present, d, active_prev, side_prev, params: NSBParams, hard, width):
     """The NSB command of R vehicles (rows) against their K obstacles.
 
     ``p, v, u_nom``: (R, m); ``obs_p, obs_v``: (R, K, m); ``present, d, active_prev,
-    side_prev, hard``: (R, K) (``hard``: a real obstacle, not another vehicle). Returns the
-    command (R, m), active (R, K) and side (R, K).
+    side_prev, hard``: (R, K) (``hard``: a real obstacle, not another vehicle); ``width`` (R,):
+    how many of a row's K slots are its own candidates (the rest pad it to the batch's widest
+    row). Returns the command (R, m), active (R, K) and side (R, K).
     """
     R, K = present.shape
     q = p[:, None, :] - obs_p                                       # (R, K, m)
@@ -342,12 +343,13 @@ def _nsb_rows(p, v, u_nom, obs_p, obs_v, present, d, active_prev, side_prev, par
         return out, act, sd
     sub = lambda x: x[busy]  # noqa: E731
     a_busy, act_busy, sd_busy = _resolve(sub(u_nom), sub(act), sub(zone), sub(r_hat), sub(tangent),
-                                         sub(required), sub(sigma) - sub(d), sub(sd), params, sub(hard))
+                                         sub(required), sub(sigma) - sub(d), sub(sd), params, sub(hard),
+                                         sub(np.asarray(width)))
     out[busy], act[busy], sd[busy] = a_busy, act_busy, sd_busy
     return out, act, sd
 
 
-def _resolve(u, act, near, rh, tg, x, gap, sd, params: NSBParams, hard):
+def _resolve(u, act, near, rh, tg, x, gap, sd, params: NSBParams, hard, width):
     """Commands of the vehicles with at least one active task (see the module docstring)."""
     n, K = act.shape
     R = np.arange(n)
@@ -380,8 +382,14 @@ def _resolve(u, act, near, rh, tg, x, gap, sd, params: NSBParams, hard):
     still = (others & (_dot(rh, out[:, None, :]) - x < -1e-9)).any(axis=1)
     act = act | binding
     if still.any():  # sliding cannot meet them all: every task as an equality (stacked)
-        J = np.where(act[still][..., None], rh[still], 0.0)
-        xs = np.where(act[still], x[still], 0.0)
-        us = u[still]
-        out[still] = np.einsum("rmk,rk->rm", np.linalg.pinv(J), xs - np.einsum("rkm,rm->rk", J, us)) + us
+        # on each row's own slots only: the pseudo-inverse of a matrix padded with zero rows is
+        # the same in exact arithmetic but not in rounding, and a row's padding depends on the
+        # batch it is in (the same row alone or in a batch must give the same command)
+        idx = np.flatnonzero(still)
+        for w in np.unique(width[idx]):
+            g = idx[width[idx] == w]
+            J = np.where(act[g, :w, None], rh[g, :w], 0.0)
+            xs = np.where(act[g, :w], x[g, :w], 0.0)
+            us = u[g]
+            out[g] = np.einsum("rmk,rk->rm", np.linalg.pinv(J), xs - np.einsum("rkm,rm->rk", J, us)) + us
     return out, act, sd
