@@ -21,8 +21,9 @@ pairs of vehicles ``vehicle_weight``, which give way first where the two conflic
 constraint in force this is the NSB command of the thesis's eq. 36 at acceleration level (up to
 ``1 / (1 + w)`` of the shortfall): the radial part is the task's, the tangential part the
 nominal's, its projection onto the task's null space. What changes against the switched layer
-is when a task is in charge: exactly while the nominal would break its constraint, with no
-activation circle and no hysteresis band. The objective is strongly convex and its data are
+is when a task is in charge: exactly while its constraint binds at the team's solution (with
+one constraint in force, while the nominal would break it; with several, one may meet another's
+for a while), with no activation circle and no hysteresis band. The objective is strongly convex and its data are
 smooth in the state, so its minimiser is a Lipschitz function of the state: the command cannot
 jump when a task takes charge or lets go. (Constraints still come into force and leave it; the
 command stays continuous through that. Where the state itself jumps, an obstacle appearing or
