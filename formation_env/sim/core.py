@@ -15,7 +15,6 @@ batch-size-specialised kernels are in :mod:`formation_env.sim.fastpaths`.
 from __future__ import annotations
 
 import dataclasses
-import sys
 
 import numpy as np
 
@@ -25,7 +24,7 @@ from . import obstacles as obstacle_arrays
 from .dynamics import step as zoh_step
 from .fastpaths import PAIRWISE_MAX_VEHICLES, EdgeRows, nearest_vehicle_distance
 from .geometry import Geometry, geometry, norm, surface_distances
-from .scenario import Scenario
+from .scenario import Scenario, full_repr
 from .state import StateLayout
 
 #: what a row's scenario may change against the batch's (:meth:`BatchCore.reset`): the parts a
@@ -273,7 +272,4 @@ class BatchCore:
 
 def _same(a, b) -> bool:
     """Whether two scenario fields are equal in every entry (their full reprs; arrays in full)."""
-    if a is b:
-        return True
-    with np.printoptions(threshold=sys.maxsize, floatmode="unique"):
-        return repr(a) == repr(b)
+    return a is b or full_repr(a) == full_repr(b)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -108,6 +109,12 @@ class RandomObstacles:
         t_app = max((cx - rng.uniform(*self.appear_ahead)) / ref_speed, 0.0)
         return Obstacle((cx, cy), r, appear_time=t_app)
 
+
+
+def full_repr(obj) -> str:
+    """``repr(obj)`` with every array entry in full and every float exactly: equal text, equal value."""
+    with np.printoptions(threshold=sys.maxsize, floatmode="unique"):
+        return repr(obj)
 
 @dataclass(frozen=True)
 class Scenario:

@@ -2,12 +2,12 @@
 
 A suite's grid is cut into :class:`Task` s, each one policy spec on one scenario for a run of
 seeds, which a worker runs as one batch of the core (:func:`~.episode.run_episodes`: one policy
-call per step for all seeds where the policy allows it). An engine runs tasks and yields each task's rows as it
-finishes, in whatever order; :func:`formation_env.suite.evaluate.evaluate` writes them as they
+call per step for all seeds where the policy allows it). An engine runs tasks and yields each
+task's rows as it finishes, in whatever order; :func:`formation_env.suite.evaluate.evaluate` writes them as they
 arrive, so a killed run keeps every finished task and resumes on any engine.
 
 * :class:`LocalEngine` ``(workers=1)``: one worker runs in this process, task by task
-  (release 0.1's behaviour, and the only engine that takes policy *factories*); more start
+  (the only engine that takes policy *factories*); more start
   worker processes (``spawn``: nothing inherited but the arguments).
 * ``ray`` (:class:`scaleout.ray_engine.RayEngine`, outside this package, found by the entry
   point group :data:`ENTRY_POINT_GROUP`): tasks as Ray tasks of one CPU each, on a cluster or

@@ -37,7 +37,6 @@ import json
 import math
 import os
 import platform
-import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -48,6 +47,7 @@ from ..control.registry import describe_policy, make_policy, parse_policy_spec
 from ..errors import InvalidArgumentError
 from ..progress import Progress
 from ..scenarios import get_scenario
+from ..sim.scenario import full_repr
 from .engines import LocalEngine, make_tasks, single_threaded
 from .episode import Perturbation, policy_settings, run_episode, run_episodes, timing
 
@@ -99,8 +99,7 @@ def _cpu_name() -> str:
 
 def scenario_fingerprint(scenario) -> str:
     """A digest of everything a scenario says (its full repr, every array entry in full)."""
-    with np.printoptions(threshold=sys.maxsize, floatmode="unique"):
-        return hashlib.sha256(repr(scenario).encode()).hexdigest()[:16]
+    return hashlib.sha256(full_repr(scenario).encode()).hexdigest()[:16]
 
 
 def _check_manifest(out: Path, perturbation: Perturbation, scenarios: Sequence[str]) -> None:
@@ -280,8 +279,9 @@ def _rows(policies: Mapping[str, Callable], todo: list, perturbation: Perturbati
         # factories of this process: the tasks' cut, each task's seeds as one batch
         for task in make_tasks(todo, {name: name for name in policies}, perturbation, 1):
             with single_threaded():
-                yield [row for row, _ in run_episodes(task.policy, policies[task.policy], task.scenario_id,
-                                                      task.seeds, perturbation)]
+                rows = [row for row, _ in run_episodes(task.policy, policies[task.policy], task.scenario_id,
+                                                       task.seeds, perturbation)]
+            yield rows
         return
     scenarios = {sid: get_scenario(sid) for _, sid, _ in todo}    # sent along: workers need no registry
     yield from engine.run(make_tasks(todo, specs, perturbation, engine.parallelism(), scenarios))
