@@ -6,6 +6,7 @@ import numpy as np
 
 from formation_env import Policy, PolicyStep
 from formation_env._validate import seed_value
+from formation_env.control.policy import RolloutPlan
 
 
 class ZeroPolicy(Policy):
@@ -13,6 +14,11 @@ class ZeroPolicy(Policy):
 
     description = "zero acceleration"
     batches_rows = True
+
+    def rollout_plan(self):
+        """The compiled loop's ``"zero"`` law (for this class itself, not a subclass)."""
+        N = self.layout.n
+        return RolloutPlan("zero", np.zeros((N, 2 * N))) if type(self) is ZeroPolicy else None
 
     def _act(self, states):
         B, (N, m) = states.shape[0], (self.layout.n, self.layout.m)

@@ -1,4 +1,4 @@
-"""The layout's rules, checked on the import graph: sim <- scenarios <- control <- envs <- suite <- cli.
+"""The layout's rules, checked on the import graph: sim <- scenarios <- control <- compiled <- envs <- suite <- cli.
 
 Every ``import`` and ``from ... import`` statement of every module of ``formation_env`` is
 read from its syntax tree (lazy imports inside functions included), resolved to a module
@@ -19,8 +19,9 @@ ALLOWED = {
     "sim": {"sim"},
     "scenarios": {"sim", "scenarios"},
     "control": {"sim", "scenarios", "control"},  # a policy may be built from a registered ID
-    "envs": {"sim", "scenarios", "control", "envs"},
-    "suite": {"sim", "scenarios", "control", "envs", "suite"},
+    "compiled": {"sim", "scenarios", "control", "compiled"},   # kernels twin the control layer's laws
+    "envs": {"sim", "scenarios", "control", "compiled", "envs"},
+    "suite": {"sim", "scenarios", "control", "compiled", "envs", "suite"},
 }
 SHARED = {"errors", "_validate", "progress", "threads"}
 

@@ -85,7 +85,7 @@ def test_vector_env_equals_single_envs_bit_for_bit(sid, kw):
 def test_reference_driving_pettingzoo_reproduces_simulate():
     sid = "Formation-OncomingSmallObstacle-v0"
     sc = fe.get_scenario(sid)
-    res = fe.simulate(sc, fe.NashNSBBCPolicy(sc), seed=4)
+    res = fe.simulate(sc, fe.NashNSBBCPolicy(sc), seed=4, compiled=False)  # the array loop: one pipeline
     env = fe.parallel_env(sid)
     env.reset(seed=4)
     policy = fe.NashNSBBCPolicy(sc)
@@ -122,7 +122,7 @@ def test_pettingzoo_infos_are_the_episode_arrays(reference_info):
 def test_gym_residual_zero_is_the_reference():
     sid = "Formation-MovingObstacle-v0"
     sc = fe.get_scenario(sid)
-    res = fe.simulate(sc, fe.NashNSBBCPolicy(sc), seed=2)
+    res = fe.simulate(sc, fe.NashNSBBCPolicy(sc), seed=2, compiled=False)  # the array loop: one pipeline
     env = gym.make(sid, action_mode="residual")
     obs, _ = env.reset(seed=2)
     done = False

@@ -62,7 +62,7 @@ def test_simulate_and_the_pettingzoo_env_are_one_pipeline():
     """The same policy and seed give the same trajectory and the same costs through both."""
     sid = "Formation-MovingObstacle-v0"
     sc = fe.get_scenario(sid)
-    res = fe.simulate(sc, fe.NashNSBBCPolicy(sc), seed=3)
+    res = fe.simulate(sc, fe.NashNSBBCPolicy(sc), seed=3, compiled=False)  # the array loop (the kernel: test_compiled)
     env = fe.parallel_env(sid, reference_info=False, collision_penalty=0.0)
     env.reset(seed=3)
     policy = fe.NashNSBBCPolicy(sc)

@@ -45,11 +45,12 @@ def test_shared_and_per_row_policies_agree():
     """One reference for the batch, or one per row called on its row: the same episodes."""
     sc = fe.get_scenario("Formation-RandomObstacles-v0")
     seeds = [0, 1, 2]
-    shared = fe.simulate_batch(sc, fe.make_policy("nash-nsb-all", sc), seeds)
+    # the array loop both ways (rows with their own policies always step it; the kernel: test_compiled)
+    shared = fe.simulate_batch(sc, fe.make_policy("nash-nsb-all", sc), seeds, compiled=False)
     own = fe.simulate_batch(sc, [fe.make_policy("nash-nsb-all", sc) for _ in seeds], seeds)
     for a, b, s in zip(shared, own, seeds, strict=True):
         _same_run(a, b, f"seed {s}")
-        _same_run(a, fe.simulate(sc, fe.make_policy("nash-nsb-all", sc), seed=s), f"simulate seed {s}")
+        _same_run(a, fe.simulate(sc, fe.make_policy("nash-nsb-all", sc), seed=s, compiled=False), f"simulate seed {s}")
     # the random draws differ between seeds: the batch really ran each seed's own
     assert not np.array_equal(shared[0].obs_p, shared[1].obs_p)
 

@@ -41,7 +41,7 @@ from ..sim.dynamics import step as zoh_step
 from ..sim.state import batch_mask
 from .game import FormationGame
 from .nsb import NSBParams, nsb_command
-from .policy import Policy, PolicyStep
+from .policy import Policy, PolicyStep, RolloutPlan
 from .registry import register_policy
 
 AVOID_MODES = ("all", "leader", "none")
@@ -208,6 +208,18 @@ class NashNSBBCPolicy(Policy):
                 f"{st['spectral_radius']:.3g} >= 1; continuous loop {loop})"
                 + (f"; it is stable for dt below {best:.4g} s" if best > 0 else "")
                 + ". Lower dt, change the weights, or pass NashNSBParams(allow_unstable=True) to study it.")
+
+    def rollout_plan(self):
+        """The compiled loop's plan: every mode with the smooth layer (``avoid="none"`` in any m).
+
+        None for the switched layer, for a subclass that changes the law, and for ``m != 2``
+        with avoidance (the kernel's tangents are planar).
+        """
+        if type(self)._act is not NashNSBBCPolicy._act:
+            return None
+        if self.avoid != "none" and (self.nsb.activation != "smooth" or self.layout.m != 2):
+            return None
+        return RolloutPlan(self.avoid, self._K2, self.params)
 
     def safety_radius(self, obs_r):
         """``params.safety_radius``: None when no vehicle avoids (``avoid="none"``)."""

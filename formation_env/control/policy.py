@@ -66,6 +66,29 @@ class PolicyStep(OldSignalNames):
     saturated: np.ndarray
     task_active: np.ndarray | None = None
 
+#: the laws of the compiled episode loop (:mod:`formation_env.compiled.rollout`)
+MODES = {"zero": 0, "none": 1, "all": 2, "leader": 3}
+
+
+@dataclass(frozen=True)
+class RolloutPlan:
+    """What the compiled episode loop needs of a policy (:meth:`Policy.rollout_plan`).
+
+    Attributes
+    ----------
+    mode : {"zero", "none", "all", "leader"}
+        ``"zero"``: no command; ``"none"``: the Nash command alone; ``"all"``: every vehicle
+        through the smooth NSB layer; ``"leader"``: NSB shapes the formation's reference.
+    gain : ndarray (N, 2N)
+        The Nash gain per axis, ``u = ff - gain @ e`` with e the errors ``[p_0, v_0, p_1, ...]``.
+    params : NashNSBParams or None
+        The reference's settings (None for ``"zero"``).
+    """
+
+    mode: str
+    gain: np.ndarray
+    params: object = None
+
 
 class Policy(abc.ABC):
     """A controller acting from the global state of one scenario (see the module docstring).
@@ -111,6 +134,16 @@ class Policy(abc.ABC):
 
     def reset(self) -> None:  # noqa: B027 - a hook: most policies have no memory
         """Forget any memory (none by default); call it before a new episode."""
+
+    def rollout_plan(self):
+        """The law as the compiled episode loop runs it, or None (the default: step the array code).
+
+        A policy whose every call the kernel of :mod:`formation_env.compiled.rollout` computes
+        returns a :class:`RolloutPlan`; :func:`formation_env.simulate`
+        then runs whole episodes compiled. The plan must give what ``act`` gives, to rounding
+        (``tests/test_compiled.py`` checks every plan the package returns).
+        """
+        return None
 
     def safety_radius(self, obs_r) -> np.ndarray | None:
         """The distance [m] the policy keeps from the centre of obstacles of radius ``obs_r``.

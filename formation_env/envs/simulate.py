@@ -8,6 +8,7 @@ recorded player costs are the negated sum of the environments' rewards.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -69,7 +70,7 @@ class SimulationResult(OldSignalNames):
     task_active: np.ndarray | None = None
 
 
-def simulate(scenario, policy, seed: int | None = 0) -> SimulationResult:
+def simulate(scenario, policy, seed: int | None = 0, *, compiled: bool | None = None) -> SimulationResult:
     """Simulate one episode of ``scenario`` under ``policy``.
 
     Parameters
@@ -82,11 +83,18 @@ def simulate(scenario, policy, seed: int | None = 0) -> SimulationResult:
         accelerations ``(B, N, m)``. Its ``reset`` is called first.
     seed : int or None
         Seeds the episode's random parts (random obstacles, initial noise).
+    compiled : bool or None
+        Run the episode as one compiled kernel (:mod:`formation_env.compiled`): None (default)
+        where the policy offers a plan (:meth:`Policy.rollout_plan`: the reference with its
+        smooth layer, Nash alone, the zero floor) and numba is installed, True to insist
+        (refused, saying why, where it cannot), False to step the array code. Both give the
+        same episode to rounding (``tests/test_compiled.py``).
     """
-    return simulate_batch(scenario, policy, [seed_value("seed", seed)])[0]
+    return simulate_batch(scenario, policy, [seed_value("seed", seed)], compiled=compiled)[0]
 
 
-def simulate_batch(scenario, policy, seeds: Sequence[int | None]) -> list[SimulationResult]:
+def simulate_batch(scenario, policy, seeds: Sequence[int | None], *,
+                   compiled: bool | None = None) -> list[SimulationResult]:
     """Simulate one episode per seed, all as one batch of the core: each equal to :func:`simulate`'s.
 
     The rows step together (one call of the policy for all of them, one step of the core);
@@ -106,6 +114,9 @@ def simulate_batch(scenario, policy, seeds: Sequence[int | None]) -> list[Simula
         arithmetic, or one built for each row's scenario).
     seeds : sequence of int or None
         One per row.
+    compiled : bool or None
+        As :func:`simulate`'s (a shared policy only: rows with policies of their own step the
+        array code).
 
     Returns
     -------
@@ -141,6 +152,7 @@ def simulate_batch(scenario, policy, seeds: Sequence[int | None]) -> list[Simula
     else:
         shared = as_policy(policy, sc, "simulate")
         policies = [shared]
+    plan = _plan(shared, compiled)
     ep = Episodes(sc, B, EnvOptions(collision_penalty=0.0, reference_info=False))
     ep.reset(seeds=seeds, scenarios=None if all(x is sc for x in scenarios) else scenarios)
     core = ep.core
@@ -165,29 +177,35 @@ def simulate_batch(scenario, policy, seeds: Sequence[int | None]) -> list[Simula
         op, _, pres = core.obstacles()
         obs_p[k], present[k] = op, pres
 
-    for k in range(S):
-        record(k)
-        state = ep.state()
-        if shared is not None:
-            t0 = time.perf_counter()
-            out = shared.act(state)
-            seconds[k] = (time.perf_counter() - t0) / B
-        else:
-            outs = []
-            for b, pol in enumerate(policies):
+    if plan is not None:
+        tasks = np.zeros((S, B, N, _task_count(plan, N, K)), bool)
+        _run_compiled(plan, shared, core, S, {"p": p, "v": v, "p_d": p_d, "v_d": v_d, "obs_p": obs_p,
+                                              "present": present, "u": u, "u_nom": u_nom, "active": active,
+                                              "sat": sat, "tasks": tasks, "costs": costs, "seconds": seconds})
+    else:
+        for k in range(S):
+            record(k)
+            state = ep.state()
+            if shared is not None:
                 t0 = time.perf_counter()
-                outs.append(pol.act(state[b:b + 1]))
-                seconds[k, b] = time.perf_counter() - t0
-            out = _stack(outs)
-        u_nom[k], active[k], sat[k] = out.u_nominal, out.safety_active, out.saturated
-        flags = out.safety_active[:, :, None] if out.task_active is None else out.task_active
-        if tasks is None:
-            tasks = np.zeros((S,) + flags.shape, bool)
-        tasks[k] = flags
-        rewards, _, _ = ep.step(out.u, what=f"the policy's action at step {k}")   # checked: finite, within ±u_max
-        u[k] = ep.infos["applied_action"]
-        costs -= rewards                                 # no collision penalty: the players' running costs
-    record(S)
+                out = shared.act(state)
+                seconds[k] = (time.perf_counter() - t0) / B
+            else:
+                outs = []
+                for b, pol in enumerate(policies):
+                    t0 = time.perf_counter()
+                    outs.append(pol.act(state[b:b + 1]))
+                    seconds[k, b] = time.perf_counter() - t0
+                out = _stack(outs)
+            u_nom[k], active[k], sat[k] = out.u_nominal, out.safety_active, out.saturated
+            flags = out.safety_active[:, :, None] if out.task_active is None else out.task_active
+            if tasks is None:
+                tasks = np.zeros((S,) + flags.shape, bool)
+            tasks[k] = flags
+            rewards, _, _ = ep.step(out.u, what=f"the policy's action at step {k}")   # checked: finite, within ±u_max
+            u[k] = ep.infos["applied_action"]
+            costs -= rewards                             # no collision penalty: the players' running costs
+        record(S)
     results = []
     for b in range(B):
         real = core.realized[b]
@@ -204,6 +222,70 @@ def simulate_batch(scenario, policy, seeds: Sequence[int | None]) -> list[Simula
                                         None if d is None else np.asarray(d, float), metrics, costs[b].copy(),
                                         float(np.median(seconds[:, b])), str(pol.name), task_active=rtasks))
     return results
+
+
+_warned_missing = False
+
+
+def _plan(policy, compiled: bool | None):
+    """The compiled loop's plan for a shared ``policy``, or None to step the array code."""
+    global _warned_missing
+    if compiled is not None and not isinstance(compiled, bool):
+        raise InvalidArgumentError(f"compiled must be True, False or None (where possible), got {compiled!r}")
+    if compiled is False:
+        return None
+    if policy is None:
+        if compiled:
+            raise InvalidArgumentError("compiled=True needs one policy shared by every row; rows with policies "
+                                       "of their own step the array code (compiled=None)")
+        return None
+    plan = policy.rollout_plan()
+    if plan is None:
+        if compiled:
+            raise InvalidArgumentError(f"policy {policy.name!r} offers no compiled plan (its rollout_plan() is "
+                                       "None: only the reference with its smooth layer, Nash alone and the zero "
+                                       "floor have one); pass compiled=None or False")
+        return None
+    from ..compiled import jit
+
+    if jit.UNAVAILABLE is not None:
+        if compiled:
+            raise InvalidArgumentError(f"compiled=True: {jit.UNAVAILABLE}")
+        if not _warned_missing:
+            warnings.warn(jit.UNAVAILABLE, RuntimeWarning, stacklevel=3)
+            _warned_missing = True
+        return None
+    if not jit.JIT and not compiled:           # NUMBA_DISABLE_JIT: the kernels would run as slow Python
+        return None
+    return plan
+
+
+def _task_count(plan, N: int, K: int) -> int:
+    """How many tasks a vehicle of the plan's law reports (as its ``act`` would)."""
+    if plan.mode == "zero":
+        return 1                                         # no tasks: safety_active as one per vehicle
+    if plan.mode == "all":
+        return K + (N if plan.params.vehicle_safety_distance is not None else 0)
+    return K if plan.mode == "leader" else 0
+
+
+def _run_compiled(plan, policy, core, S: int, rec: dict) -> None:
+    """Fill ``simulate_batch``'s arrays (``rec``, by their names there) from one compiled run of every row."""
+    from ..compiled import rollout
+
+    B, K = core.B, core.K
+    d = policy.safety_radius(core.obs_radius)
+    d = np.zeros((B, K)) if d is None else np.broadcast_to(np.asarray(d, float), (B, K))
+    t0 = time.perf_counter()
+    out = rollout.run(plan, core, S, d, rec)
+    rec["seconds"][:] = (time.perf_counter() - t0) / (S * B)
+    u, lim = rec["u"], core.scenario.u_max
+    if not np.abs(u).max(initial=0.0) <= lim * (1 + 1e-6):       # as the array loop checks every step
+        k = int(np.flatnonzero(~(np.abs(u) <= lim * (1 + 1e-6)).reshape(S, -1).all(axis=1))[0])
+        core.check_action(u[k], f"the policy's action at step {k}")
+    p_tab, v_tab, _ = core._desired_table()
+    rec["p_d"][:], rec["v_d"][:] = p_tab[:S + 1, None], v_tab[:S + 1, None]
+    rec["obs_p"][:], rec["present"][:] = np.swapaxes(out["obs_p"], 0, 1), np.swapaxes(out["present"], 0, 1)
 
 
 def _stack(steps: list[PolicyStep]) -> PolicyStep:

@@ -78,7 +78,7 @@ def compute_metrics(*, t, p, u, p_ref_leader, formation, vehicle_radius, obs_p, 
     N = p.shape[1]
     if N > 1:
         iu = np.triu_indices(N, 1)
-        dv = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)[:, iu[0], iu[1]]
+        dv = np.linalg.norm(p[:, iu[0]] - p[:, iu[1]], axis=-1)            # each pair once
         out["vehicle_collisions"] = _entries(dv < 2 * vehicle_radius)
         out["min_vehicle_clearance"] = float(dv.min() - 2 * vehicle_radius)
     else:
@@ -131,7 +131,8 @@ def reactivations(active: np.ndarray, t: np.ndarray, window: float = REACTIVATIO
     count = 0
     a = active.astype(np.int8).reshape(active.shape[0], -1)        # (S, tasks)
     edges = np.diff(a, axis=0)                                      # +1: takes charge at k+1, -1: releases
-    for i in range(a.shape[1]):
+    # only a task that both releases and takes charge can re-activate
+    for i in np.flatnonzero((edges == 1).any(axis=0) & (edges == -1).any(axis=0)):
         on = np.flatnonzero(edges[:, i] == 1) + 1
         off = np.flatnonzero(edges[:, i] == -1) + 1
         for k in on:

@@ -1,0 +1,18 @@
+"""Compiled kernels: whole episodes of the reference controller at C speed (numba).
+
+One source of truth: every kernel here is plain Python on scalars and small arrays, compiled
+by numba's ``njit`` (cached on disk, so a new process loads it instead of compiling again)
+and run as written when numba is missing or ``NUMBA_DISABLE_JIT=1`` (the tests run both).
+Each kernel mirrors an array function of :mod:`formation_env.control` or
+:mod:`formation_env.sim`, and ``tests/test_compiled.py`` checks each against its twin.
+
+* :mod:`.smooth_nsb`: the smooth obstacle layer of one batch row
+  (:mod:`formation_env.control.nsb_smooth`);
+* :mod:`.rollout`: the episode loop (dynamics, the Nash product, the obstacle layer and its
+  memory, saturation, the recorded arrays and the running costs).
+
+:func:`formation_env.simulate` runs an episode here when its policy offers a plan
+(:meth:`Policy.rollout_plan`, a :class:`~formation_env.control.policy.RolloutPlan`) and numba is
+installed; otherwise it steps the array code. Nothing here imports numba until an episode
+runs (:mod:`.jit`): importing numba takes most of a second.
+"""

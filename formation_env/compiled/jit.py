@@ -1,0 +1,52 @@
+"""numba's ``njit``, or the plain function where numba is missing (see the package docstring)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+try:
+    import numba as _numba
+except ImportError as exc:  # the array code runs instead; simulate says so once
+    _numba = None
+    UNAVAILABLE = (f"numba is not installed ({exc}); formation_env steps its array code instead, about "
+                   "30x slower per episode. Install it with `pip install numba`.")
+else:
+    UNAVAILABLE = None
+
+#: whether kernels run compiled (numba present and NUMBA_DISABLE_JIT unset)
+JIT = _numba is not None and os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0")
+
+
+def _drop_stale_cache(here: Path = Path(__file__).parent) -> None:
+    """Delete this package's cached kernels when any of its sources changed.
+
+    numba checks a cached function against its own file only: a kernel calling one of another
+    module (the episode loop calls the obstacle layer) would load stale machine code after
+    that module alone changed (a ``git pull`` of an editable install). A digest of every
+    source here, kept next to the cache, catches that.
+    """
+    digest = hashlib.sha256(b"".join(f.read_bytes() for f in sorted(here.glob("*.py")))).hexdigest()
+    cache = here / "__pycache__"
+    stamp = cache / "kernels.sha256"
+    try:
+        if stamp.exists() and stamp.read_text() == digest:
+            return
+        for f in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
+            f.unlink()
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # a read-only install: numba caches elsewhere and checks what it can
+        pass
+
+
+if _numba is not None:
+    _drop_stale_cache()
+
+
+def jit(fn):
+    """``numba.njit(cache=True)`` of ``fn``, or ``fn`` itself without numba (same results)."""
+    if _numba is None:
+        return fn
+    return _numba.njit(cache=True, nogil=True)(fn)

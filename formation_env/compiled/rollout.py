@@ -1,0 +1,195 @@
+"""Whole episodes in one compiled kernel: the reference controller's loop, recorded.
+
+A policy that can be written as the kernel's law returns a :class:`RolloutPlan` from
+:meth:`~formation_env.Policy.rollout_plan`: the reference controller in every mode whose
+obstacle layer is the smooth one (``avoid`` = "all", "leader" or "none"), and the zero
+floor. :func:`formation_env.simulate_batch` then hands the episode to :func:`run`, which
+fills the arrays its array loop would have recorded (the state before every step, the
+commands, the flags, the tasks, the players' costs) and the controller's memory at every
+step. The step is the array code's, in its order: the state the policy sees, its command,
+saturation, the running costs of the state the command is taken in, the zero-order-hold
+step (:mod:`formation_env.sim.dynamics`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..control.policy import MODES, RolloutPlan
+from .jit import jit
+from .smooth_nsb import smooth_command
+
+
+def _settings(plan: RolloutPlan, scenario) -> tuple[np.ndarray, np.ndarray]:
+    """The plan as the kernel's float and integer settings."""
+    pr = plan.params
+    leader = scenario.formation.leader
+    if pr is None:
+        return np.zeros(10), np.array([MODES[plan.mode], leader, 0, 0, 0, 0, 0])
+    n = pr.nsb
+    vd = -1.0 if pr.vehicle_safety_distance is None else float(pr.vehicle_safety_distance)
+    fs = np.array([pr.leader_return_stiffness, scenario.u_max, n.k_p, n.k_d, n.min_slide, n.obstacle_weight,
+                   n.vehicle_weight, n.cluster_gap, vd, 0.0])
+    ints = np.array([MODES[plan.mode], leader, pr.broadcast_reference_acceleration, pr.saturate,
+                     n.level == "thesis", n.enclose_clusters, n.team_sides])
+    return fs, ints
+
+
+def run(plan: RolloutPlan, core, steps: int, safety_radius: np.ndarray, rec: dict) -> dict:
+    """Run ``steps`` steps of every row of a freshly reset ``core`` under ``plan``.
+
+    ``safety_radius`` (B, K) is the policy's ``d`` of every row's obstacles; ``rec`` holds the
+    arrays to fill, as :func:`formation_env.simulate_batch` lays them out: ``p``, ``v``
+    (S+1, B, N, m), ``u``, ``u_nom`` (S, B, N, m), ``active``, ``sat`` (S, B, N), ``tasks``
+    (S, B, N, T) and ``costs`` (B, N). Returns the controller's memory at every step:
+    ``side`` (S, B, N', T') the kept sides it hands to the next step (N' = 1 in leader
+    mode: the reference's), ``offset`` (S, B, 2, m) the shaped reference's offset ``[dp, dv]``
+    from the nominal one (leader mode; zero otherwise), and the obstacles the policy saw,
+    ``obs_p`` (B, S+1, K, m) and ``present`` (B, S+1, K).
+    """
+    sc = core.scenario
+    B, N, m, K = core.B, core.N, core.m, core.K
+    p_tab, v_tab, a_tab = core._desired_table()
+    t = np.arange(steps + 1) * sc.dt                         # the core's steps * dt
+    obs_p = np.empty((B, steps + 1, K, m))
+    present = np.empty((B, steps + 1, K), bool)
+    for b in range(B):                                       # the core's obstacle arithmetic, row by row
+        obs_p[b] = core.obs_center[b] + core.obs_velocity[b] * t[:, None, None]
+        present[b] = t[:, None] >= core.obs_appear[b]
+    edges = core._edges
+    fs, ints = _settings(plan, sc)
+    fs[-1] = sc.control_weight
+    I, J = np.triu_indices(N, 1)
+    leader_mode = plan.mode == "leader"
+    side = np.zeros((steps, B, 1 if leader_mode else N, K if leader_mode else rec["tasks"].shape[3]))
+    offset = np.zeros((steps, B, 2, m))
+    _episodes(core.p.copy(), core.v.copy(), p_tab, v_tab, a_tab, obs_p, core.obs_velocity, present,
+              np.ascontiguousarray(safety_radius, dtype=float), np.ascontiguousarray(plan.gain, dtype=float), t,
+              float(sc.dt), fs, ints.astype(np.int64), edges.incident.astype(np.int64), edges.lam,
+              edges.heads.astype(np.int64), edges.tails.astype(np.int64), I.astype(np.int64), J.astype(np.int64),
+              rec["p"], rec["v"], rec["u"], rec["u_nom"], rec["active"], rec["sat"], rec["tasks"], rec["costs"],
+              side, offset)
+    return {"side": side, "offset": offset, "obs_p": obs_p, "present": present}
+
+
+@jit
+def _episodes(p0, v0, p_tab, v_tab, a_tab, obs_p, obs_v, present, d, gain, t, dt, fs, ints, incident, lam,
+              heads, tails, I, J, p_h, v_h, u_h, un_h, act_h, sat_h, task_h, costs, side_h, offset_h):
+    """Every row's episode (the arrays as :func:`run` describes them)."""
+    B, N, m = p0.shape
+    S = u_h.shape[0]
+    K = obs_p.shape[2]
+    mode, leader, broadcast, saturate = ints[0], ints[1], ints[2], ints[3]
+    thesis, enclose, team_sides = ints[4] != 0, ints[5] != 0, ints[6] != 0
+    kp_ref, u_max, k_p, k_d, min_slide, w_obs, w_veh, gap, vdist, r_ctrl = (
+        fs[0], fs[1], fs[2], fs[3], fs[4], fs[5], fs[6], fs[7], fs[8], fs[9])
+    kd_ref = 2 * kp_ref ** 0.5
+    deg = incident.shape[1] - 1
+    q = lam.shape[0] - 2
+    half = 0.5 * dt * dt
+    no_pairs = I[:0]
+    for b in range(B):
+        p = p0[b].copy()
+        v = v0[b].copy()
+        side = np.zeros((N, side_h.shape[3])) if mode != 3 else np.zeros((1, K))
+        dp = np.zeros(m)
+        dv = np.zeros(m)
+        da = np.zeros(m)
+        e = np.empty((2 * N, m))
+        ff = np.empty((N, m))
+        u_nash = np.empty((N, m))
+        err = np.empty((N, 2 * m))
+        per = np.empty(q + 2)
+        for k in range(S):
+            p_h[k, b] = p
+            v_h[k, b] = v
+            pd, vd, a_ref = p_tab[k], v_tab[k], a_tab[k]
+            # ---------------------------------------------------------------- the policy
+            u = np.zeros((N, m))
+            tasks = task_h[k, b]
+            if mode == 0:
+                un_h[k, b] = 0.0
+            else:
+                if mode == 3:
+                    if k > 0:                               # the shaped reference, one step on
+                        h = t[k] - t[k - 1]
+                        for c in range(m):
+                            dp[c], dv[c] = dp[c] + h * dv[c] + (0.5 * h * h) * da[c], dv[c] + h * da[c]
+                    a_nom = np.empty((1, m))
+                    p_r = np.empty((1, m))
+                    v_r = np.empty((1, m))
+                    for c in range(m):
+                        a_nom[0, c] = a_ref[c] - kp_ref * dp[c] - kd_ref * dv[c]
+                        p_r[0, c] = pd[leader, c] + dp[c]
+                        v_r[0, c] = vd[leader, c] + dv[c]
+                    a_r, act_r, side = smooth_command(p_r, v_r, a_nom, obs_p[b, k], obs_v[b], present[b, k], d[b],
+                                                      side, k_p, k_d, thesis, min_slide, w_obs, w_veh, enclose,
+                                                      gap, team_sides, -1.0, no_pairs, no_pairs)
+                    for c in range(m):
+                        da[c] = a_r[0, c] - a_ref[c]
+                    for i in range(N):
+                        for c in range(m):
+                            ff[i, c] = a_r[0, c] if (broadcast or i == leader) else a_ref[c]
+                    tasks[leader] = act_r[0]
+                    act_h[k, b, leader] = act_r[0].any()
+                    side_h[k, b] = side
+                    offset_h[k, b, 0] = dp
+                    offset_h[k, b, 1] = dv
+                else:
+                    for i in range(N):
+                        ff[i] = a_ref
+                for i in range(N):
+                    for c in range(m):
+                        e[2 * i, c] = (p[i, c] - pd[i, c]) - dp[c] if mode == 3 else p[i, c] - pd[i, c]
+                        e[2 * i + 1, c] = (v[i, c] - vd[i, c]) - dv[c] if mode == 3 else v[i, c] - vd[i, c]
+                for i in range(N):                          # u_nash = ff - K e, per axis
+                    for c in range(m):
+                        s = 0.0
+                        for j in range(2 * N):
+                            s += gain[i, j] * e[j, c]
+                        u_nash[i, c] = ff[i, c] - s
+                un_h[k, b] = u_nash
+                if mode == 2:
+                    u, act, side = smooth_command(p, v, u_nash, obs_p[b, k], obs_v[b], present[b, k], d[b], side,
+                                                  k_p, k_d, thesis, min_slide, w_obs, w_veh, enclose, gap,
+                                                  team_sides, vdist, I, J)
+                    tasks[:, :] = act
+                    side_h[k, b] = side
+                    for i in range(N):
+                        act_h[k, b, i] = act[i].any()
+                else:
+                    u = u_nash.copy()
+                if saturate:
+                    for i in range(N):
+                        for c in range(m):
+                            if abs(u[i, c]) > u_max:
+                                sat_h[k, b, i] = True
+                            u[i, c] = min(max(u[i, c], -u_max), u_max)
+            u_h[k, b] = u
+            # ---------------------------------------------------------------- the running costs
+            for i in range(N):
+                for c in range(m):
+                    err[i, c] = p[i, c] - pd[i, c]
+                    err[i, m + c] = v[i, c] - vd[i, c]
+            for r in range(q + 2):
+                s = 0.0
+                if r != q:
+                    for c in range(2 * m):
+                        x = err[heads[r], c] - err[tails[r], c] if r < q else err[leader, c]
+                        s = x * x if c == 0 else s + x * x
+                per[r] = s * lam[r]
+            for i in range(N):
+                formation = per[incident[i, 0]] if deg > 0 else 0.0
+                for j in range(1, deg):
+                    formation = formation + per[incident[i, j]]
+                control = u[i, 0] * u[i, 0]
+                for c in range(1, m):
+                    control = control + u[i, c] * u[i, c]
+                costs[b, i] = costs[b, i] + ((dt * formation + dt * per[incident[i, deg]]) + dt * (r_ctrl * control))
+            # ---------------------------------------------------------------- the step
+            for i in range(N):
+                for c in range(m):
+                    p[i, c] = p[i, c] + dt * v[i, c] + half * u[i, c]
+                    v[i, c] = v[i, c] + dt * u[i, c]
+        p_h[S, b] = p
+        v_h[S, b] = v

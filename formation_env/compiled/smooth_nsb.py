@@ -1,0 +1,462 @@
+"""The smooth obstacle layer of one batch row, compiled (m = 2).
+
+Each function is the row-by-row twin of the function of the same name in
+:mod:`formation_env.control.nsb_smooth` (read that module for the law); the arithmetic
+follows the array code's order where it is fixed, so the two agree to rounding
+(``tests/test_compiled.py``). Arrays are one row's: N vehicles, K obstacles, T tasks,
+P = N (N - 1) / 2 pairs of vehicles, m axes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..control.nsb_smooth import ENCLOSING_PULL, NEWTON_STEPS
+from .jit import jit
+
+
+@jit
+def task(q, qd, d, k_p, k_d, thesis, r_hat, b):
+    """Unit directions ``r_hat`` (T, m) and least ``r^T q''`` ``b`` (T,) of offsets ``q``, rates ``qd``."""
+    T, m = q.shape
+    for t in range(T):
+        s2 = q[t, 0] * q[t, 0]
+        for c in range(1, m):
+            s2 = s2 + q[t, c] * q[t, c]
+        sigma = math.sqrt(s2)
+        safe = max(sigma, 1e-12)
+        for c in range(m):
+            if sigma > 1e-12:
+                r_hat[t, c] = q[t, c] / safe
+            else:
+                r_hat[t, c] = 1.0 if c == 0 else 0.0
+        if thesis:
+            b[t] = k_p * (d[t] - sigma)
+            continue
+        sd = r_hat[t, 0] * qd[t, 0]
+        v2 = qd[t, 0] * qd[t, 0]
+        for c in range(1, m):
+            sd = sd + r_hat[t, c] * qd[t, c]
+            v2 = v2 + qd[t, c] * qd[t, c]
+        centripetal = max(v2 - sd * sd, 0.0) / safe
+        b[t] = k_p * (d[t] - sigma) - k_d * sd - centripetal
+
+
+@jit
+def _dist(x, i, y, j):
+    """``|x[i] - y[j]|`` over the last axis (the array code's ``norm``)."""
+    s = (x[i, 0] - y[j, 0]) * (x[i, 0] - y[j, 0])
+    for c in range(1, x.shape[1]):
+        s = s + (x[i, c] - y[j, c]) * (x[i, c] - y[j, c])
+    return math.sqrt(s)
+
+
+@jit
+def grow(obs_p, d, linked, both, slack):
+    """Clusters grown to their closure: centres (K, m), radii (K,) and links (K, K) (``_grow``)."""
+    K, m = obs_p.shape
+    centre = np.zeros((K, m))
+    radius = np.zeros(K)
+    linked = linked.copy()
+    squarings = max(1, int(math.ceil(math.log2(max(K, 2)))))
+    for _ in range(K):
+        for _ in range(squarings):                          # transitive closure by squaring
+            grown = np.zeros((K, K), np.bool_)
+            for k in range(K):
+                for j in range(K):
+                    if linked[k, j]:
+                        for n in range(K):
+                            if linked[j, n]:
+                                grown[k, n] = True
+            if np.array_equal(grown, linked):
+                break
+            linked = grown
+        grouped = np.zeros(K, np.bool_)
+        for k in range(K):
+            total = 0.0
+            count = 0
+            for c in range(m):
+                centre[k, c] = 0.0
+            for j in range(K):
+                w = d[j] if linked[k, j] else 0.0
+                total += w
+                count += 1 if linked[k, j] else 0
+                for c in range(m):
+                    centre[k, c] += w * obs_p[j, c]
+            for c in range(m):
+                centre[k, c] /= total
+            grouped[k] = count >= 2
+        for k in range(K):
+            radius[k] = 0.0
+            for j in range(K):
+                reach = _dist(obs_p, j, centre, k) + d[j] if linked[k, j] else 0.0
+                radius[k] = max(radius[k], reach)
+        r_j = np.where(grouped, radius, d)
+        c_j = obs_p.copy()
+        for k in range(K):
+            if grouped[k]:
+                c_j[k] = centre[k]
+        grown = linked.copy()
+        for j in range(K):
+            for k in range(K):
+                if both[j, k] and grouped[k] and _dist(c_j, j, centre, k) < r_j[j] + radius[k] + slack:
+                    grown[j, k] = True
+                    grown[k, j] = True
+        if np.array_equal(grown, linked):
+            break
+        linked = grown
+    return centre, radius, linked
+
+
+@jit
+def clusters(obs_p, obs_v, d, present, slack):
+    """Enclosing circles of clusters of overlapping safety circles (``_clusters``).
+
+    Returns centre (K, m), velocity (K, m), radius (K,), root (K,), member (K,).
+    """
+    K, m = obs_p.shape
+    both = np.zeros((K, K), np.bool_)
+    linked = np.zeros((K, K), np.bool_)
+    links = 0
+    for k in range(K):
+        for j in range(K):
+            both[k, j] = present[k] and present[j]
+            linked[k, j] = k == j or (both[k, j] and _dist(obs_p, k, obs_p, j) < d[k] + d[j] + slack)
+            links += 1 if linked[k, j] else 0
+    centre, vel, radius = obs_p.copy(), obs_v.copy(), d.copy()
+    root = np.zeros(K, np.bool_)
+    member = np.zeros(K, np.bool_)
+    if links > K:                                           # some cluster at all
+        c, r, lk = grow(obs_p, d, linked, both, slack)
+        for k in range(K):
+            size = 0
+            first = -1
+            for j in range(K):
+                if lk[k, j]:
+                    size += 1
+                    if first < 0:
+                        first = j
+            member[k] = present[k] and size >= 2
+            root[k] = member[k] and first == k
+            for c_ in range(m):
+                centre[k, c_] = c[k, c_]
+                acc = 0.0
+                for j in range(K):
+                    acc += (1.0 if lk[k, j] else 0.0) * obs_v[j, c_]
+                vel[k, c_] = acc / size
+            radius[k] = r[k]
+    return centre, vel, radius, root, member
+
+
+@jit
+def push(u_nom, r_o, qd, delta, side_prev, min_slide, shared):
+    """The deadlock push (N, m) and the kept sides (N, T) (``_push``, m = 2 tangents)."""
+    N, T, m = r_o.shape
+    tan = np.empty((N, T, m))
+    fresh = np.empty((N, T))
+    for i in range(N):
+        for t in range(T):
+            tan[i, t, 0] = -r_o[i, t, 1]
+            tan[i, t, 1] = r_o[i, t, 0]
+            rel = tan[i, t, 0] * qd[i, t, 0] + tan[i, t, 1] * qd[i, t, 1]
+            nom = tan[i, t, 0] * u_nom[i, 0] + tan[i, t, 1] * u_nom[i, 1]
+            if abs(rel) > 1e-3:
+                fresh[i, t] = np.sign(rel)
+            elif abs(nom) > 1e-6:
+                fresh[i, t] = np.sign(nom)
+            else:
+                fresh[i, t] = 1.0
+    for t in range(T):
+        if not shared[t]:
+            continue
+        # one side per cluster for the team: the one its vehicles keep, else their votes, else +1
+        first = 0.0
+        held_any = False
+        kept_sum = 0.0
+        votes = 0.0
+        for i in range(N):
+            held = side_prev[i, t] != 0
+            if held and not held_any:
+                first = side_prev[i, t]
+                held_any = True
+            kept_sum += side_prev[i, t]
+            if delta[i, t] > 0 and not held:
+                votes += fresh[i, t]
+        if held_any:
+            team = np.sign(kept_sum) if kept_sum != 0 else first
+        else:
+            team = np.sign(votes) if votes != 0 else 1.0
+        for i in range(N):
+            fresh[i, t] = team
+    out = np.zeros((N, m))
+    sense = np.zeros((N, T))
+    for i in range(N):
+        for t in range(T):
+            if delta[i, t] > 0:
+                sense[i, t] = side_prev[i, t] if side_prev[i, t] != 0 else fresh[i, t]
+            coef = min_slide * (delta[i, t] if delta[i, t] > 0 else 0.0) * sense[i, t]
+            for c in range(m):
+                out[i, c] += coef * tan[i, t, c]
+    return out, sense
+
+
+@jit
+def _cost(x, u, r_o, b_o, w_o, r_v, b_v, I, J, w_v, gap_o, gap_v):
+    """The QP's objective at ``x``; fills the constraints' shortfalls ``gap_o``, ``gap_v``."""
+    N, T, m = r_o.shape
+    quad = 0.0
+    pen_o = 0.0
+    for i in range(N):
+        for c in range(m):
+            quad += (x[i, c] - u[i, c]) ** 2
+        for t in range(T):
+            g = 0.0
+            if w_o[i, t] > 0:
+                dot = r_o[i, t, 0] * x[i, 0]
+                for c in range(1, m):
+                    dot += r_o[i, t, c] * x[i, c]
+                g = max(b_o[i, t] - dot, 0.0)
+            gap_o[i, t] = g
+            pen_o += w_o[i, t] * (g * g)
+    pen_v = 0.0
+    for p in range(I.shape[0]):
+        dot = r_v[p, 0] * (x[I[p], 0] - x[J[p], 0])
+        for c in range(1, m):
+            dot += r_v[p, c] * (x[I[p], c] - x[J[p], c])
+        g = max(b_v[p] - dot, 0.0)
+        gap_v[p] = g
+        pen_v += g * g
+    return 0.5 * (quad + pen_o + w_v * pen_v)
+
+
+@jit
+def _cholesky_solve(H, g):
+    """``H^-1 g`` for a symmetric positive definite ``H`` (n, n) (H is overwritten)."""
+    n = H.shape[0]
+    for j in range(n):
+        s = H[j, j]
+        for k in range(j):
+            s -= H[j, k] * H[j, k]
+        H[j, j] = math.sqrt(s)
+        for i in range(j + 1, n):
+            s = H[i, j]
+            for k in range(j):
+                s -= H[i, k] * H[j, k]
+            H[i, j] = s / H[j, j]
+    y = g.copy()
+    for i in range(n):
+        for k in range(i):
+            y[i] -= H[i, k] * y[k]
+        y[i] /= H[i, i]
+    for i in range(n - 1, -1, -1):
+        for k in range(i + 1, n):
+            y[i] -= H[k, i] * y[k]
+        y[i] /= H[i, i]
+    return y
+
+
+@jit
+def solve(u0, r_o, b_o, weight_o, r_v, b_v, I, J, w_v):
+    """The team QP of one row by damped Newton (``_solve``): commands, binding constraints."""
+    N, T, m = r_o.shape
+    P = I.shape[0]
+    n = N * m
+    w_o = np.zeros((N, T))
+    bo = np.zeros((N, T))
+    for i in range(N):
+        for t in range(T):
+            if np.isfinite(b_o[i, t]):
+                w_o[i, t] = weight_o[t]
+                bo[i, t] = b_o[i, t]
+    a = u0.copy()
+    gap_o = np.zeros((N, T))
+    gap_v = np.zeros(P)
+    f = _cost(a, u0, r_o, bo, w_o, r_v, b_v, I, J, w_v, gap_o, gap_v)
+    new = np.empty((N, m))
+    go_new = np.empty((N, T))
+    gv_new = np.empty(P)
+    g = np.empty(n)
+    H = np.empty((n, n))
+    for _ in range(NEWTON_STEPS):
+        # gradient: (a - u0) - sum_c w_c gap_c g_c
+        gg = 0.0
+        xx = 0.0
+        for i in range(N):
+            for c in range(m):
+                s = 0.0
+                for t in range(T):
+                    s += w_o[i, t] * gap_o[i, t] * r_o[i, t, c]
+                g[i * m + c] = (a[i, c] - u0[i, c]) - s
+        for p in range(P):                       # as np.subtract.at, then np.add.at
+            for c in range(m):
+                g[I[p] * m + c] -= w_v * gap_v[p] * r_v[p, c]
+        for p in range(P):
+            for c in range(m):
+                g[J[p] * m + c] += w_v * gap_v[p] * r_v[p, c]
+        for k in range(n):
+            gg += g[k] * g[k]
+        for i in range(N):
+            for c in range(m):
+                xx += a[i, c] * a[i, c]
+        if gg < 1e-24 * (1.0 + xx):
+            break
+        # Hessian: I + sum_c w_c g_c g_c^T over the constraints in force (added in the array
+        # code's order: the obstacles' blocks, the pairs' four blocks, the identity last)
+        H[:, :] = 0.0
+        for i in range(N):
+            for t in range(T):
+                if gap_o[i, t] > 0 and w_o[i, t] > 0:
+                    for c in range(m):
+                        for e in range(m):
+                            H[i * m + c, i * m + e] += w_o[i, t] * r_o[i, t, c] * r_o[i, t, e]
+        for sign, first, second in ((1.0, I, I), (1.0, J, J), (-1.0, I, J), (-1.0, J, I)):
+            for p in range(P):
+                if gap_v[p] > 0:
+                    for c in range(m):
+                        for e in range(m):
+                            H[first[p] * m + c, second[p] * m + e] += sign * (w_v * (r_v[p, c] * r_v[p, e]))
+        for k in range(n):
+            H[k, k] += 1.0
+        step = _cholesky_solve(H, g)
+        slope = 0.0
+        for k in range(n):
+            slope += g[k] * step[k]
+        alpha = 1.0
+        f_new = f
+        for _ in range(40):                      # backtracking: halve until the cost drops enough
+            for i in range(N):
+                for c in range(m):
+                    new[i, c] = a[i, c] - alpha * step[i * m + c]
+            f_new = _cost(new, u0, r_o, bo, w_o, r_v, b_v, I, J, w_v, go_new, gv_new)
+            if not f_new > f - 1e-4 * alpha * slope + 1e-14 * (1.0 + abs(f)):
+                break
+            alpha *= 0.5
+        a[:, :] = new
+        gap_o[:, :] = go_new
+        gap_v[:] = gv_new
+        f = f_new
+    on_o = np.zeros((N, T), np.bool_)
+    on_v = np.zeros(P, np.bool_)
+    for i in range(N):
+        for t in range(T):
+            on_o[i, t] = gap_o[i, t] > 0
+    for p in range(P):
+        on_v[p] = gap_v[p] > 0
+    return a, on_o, on_v
+
+
+@jit
+def smooth_command(p, v, u_nom, obs_p, obs_v, present, d, side_prev, k_p, k_d, thesis, min_slide,
+                   obstacle_weight, vehicle_weight, enclose, cluster_gap, team_sides, vehicle_distance, I, J):
+    """One row's commands (N, m), binding tasks (N, K + V) and kept sides (N, K + V).
+
+    ``vehicle_distance < 0``: vehicles are not obstacles of one another (V = 0), else V = N
+    and ``I``, ``J`` are the pairs ``i < j`` in ``np.triu_indices`` order.
+    """
+    N, m = p.shape
+    K = obs_p.shape[0]
+    V = N if vehicle_distance >= 0 else 0
+    active = np.zeros((N, K + V), np.bool_)
+    side = np.zeros((N, K + V))
+    u0 = u_nom.copy()
+    E = 0
+    r_o = np.zeros((N, 0, m))
+    b_o = np.zeros((N, 0))
+    weight_o = np.zeros(0)
+    if K:
+        if enclose:
+            env_c, env_v, env_d, root, member = clusters(obs_p, obs_v, d, present, cluster_gap)
+        else:
+            env_c, env_v, env_d = obs_p, obs_v, d
+            root = np.zeros(K, np.bool_)
+            member = np.zeros(K, np.bool_)
+        if root.any():
+            E = K
+        T = K + E
+        centres = np.empty((T, m))
+        velocities = np.empty((T, m))
+        radii = np.empty(T)
+        there = np.empty(T, np.bool_)
+        centres[:K] = obs_p
+        velocities[:K] = obs_v
+        radii[:K] = d
+        there[:K] = present
+        if E:
+            centres[K:] = env_c
+            velocities[K:] = env_v
+            radii[K:] = env_d
+            there[K:] = root
+        r_o = np.empty((N, T, m))
+        b_o = np.empty((N, T))
+        qd = np.empty((N, T, m))
+        q = np.empty((T, m))
+        for i in range(N):
+            for t in range(T):
+                for c in range(m):
+                    q[t, c] = p[i, c] - centres[t, c]
+                    qd[i, t, c] = v[i, c] - velocities[t, c]
+            task(q, qd[i], radii, k_p, k_d, thesis, r_o[i], b_o[i])
+        delta = np.empty((N, T))
+        pushing = False
+        for i in range(N):
+            for t in range(T):
+                if not there[t]:
+                    b_o[i, t] = -np.inf
+                if t >= K:          # a vehicle inside a cluster's new circle is led out gently
+                    b_o[i, t] = min(b_o[i, t], ENCLOSING_PULL)
+                dot = r_o[i, t, 0] * u_nom[i, 0]
+                for c in range(1, m):
+                    dot += r_o[i, t, c] * u_nom[i, c]
+                delta[i, t] = 0.0 if (t < K and member[t]) else b_o[i, t] - dot
+                pushing = pushing or delta[i, t] > 0
+        weight_o = np.empty(T)
+        weight_o[:K] = obstacle_weight
+        weight_o[K:] = vehicle_weight
+        if pushing and min_slide > 0:
+            kept = np.empty((N, T))
+            kept[:, :K] = side_prev[:, :K]
+            kept[:, K:] = side_prev[:, :E]
+            shared = np.zeros(T, np.bool_)
+            if team_sides:
+                shared[K:] = True
+            extra, sense = push(u_nom, r_o, qd, delta, kept, min_slide, shared)
+            for i in range(N):
+                for c in range(m):
+                    u0[i, c] = u0[i, c] + extra[i, c]
+                for k in range(K):
+                    side[i, k] = sense[i, K + k] if (E and member[k]) else sense[i, k]
+    P = I.shape[0] if V else 0
+    r_v = np.empty((P, m))
+    b_v = np.empty(P)
+    if P:
+        qv = np.empty((P, m))
+        qdv = np.empty((P, m))
+        for k in range(P):
+            for c in range(m):
+                qv[k, c] = p[I[k], c] - p[J[k], c]
+                qdv[k, c] = v[I[k], c] - v[J[k], c]
+        task(qv, qdv, np.full(P, vehicle_distance), k_p, k_d, thesis, r_v, b_v)
+    broken = False
+    for i in range(N):
+        for t in range(r_o.shape[1]):
+            dot = r_o[i, t, 0] * u0[i, 0]
+            for c in range(1, m):
+                dot += r_o[i, t, c] * u0[i, c]
+            broken = broken or dot - b_o[i, t] < 0
+    for k in range(P):
+        dot = r_v[k, 0] * (u0[I[k], 0] - u0[J[k], 0])
+        for c in range(1, m):
+            dot += r_v[k, c] * (u0[I[k], c] - u0[J[k], c])
+        broken = broken or dot - b_v[k] < 0
+    if not broken:
+        return u0, active, side
+    a, on_o, on_v = solve(u0, r_o, b_o, weight_o, r_v[:P], b_v[:P], I[:P], J[:P], vehicle_weight)
+    for i in range(N):
+        for k in range(K):
+            active[i, k] = on_o[i, k] or (E > 0 and on_o[i, K + k])
+    for k in range(P):
+        active[I[k], K + J[k]] = on_v[k]
+        active[J[k], K + I[k]] = on_v[k]
+    return a, active, side

@@ -1,0 +1,236 @@
+"""The compiled episode loop against the array code it twins (issue 16, item 1).
+
+Every thesis scenario with its reference preset, 50 seeds of random obstacles, and the other
+plans (Nash alone, the zero floor, settings of the smooth layer) run both ways: the array
+loop (``simulate(..., compiled=False)``, the policy called step by step) and the kernel
+(``compiled=True``). Trajectories, commands, costs, the controller's memory and the metrics
+agree to 1e-12 of each array's scale; flags, tasks and counts are equal. The module runs
+twice: here with the kernels compiled, and once more in a subprocess with
+``NUMBA_DISABLE_JIT=1`` (the same source as plain Python).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import formation_env as fe
+from formation_env.compiled import jit, rollout
+from formation_env.errors import InvalidArgumentError
+
+#: agreement of positions, costs and metrics, relative to each array's largest entry (at least 1)
+TOL = 1e-12
+#: agreement of the commands and what integrates or differences them (velocities, the largest
+#: command jump): the team QP's Hessian has a condition number up to 1 + 2 obstacle_weight
+#: (2e4), so two backward-stable solves of it differ by ~cond * eps = 2e-12 of the command, and
+#: the loop carries that on; measured worst over these episodes: 6.2e-12 (u), 2.5e-12 (v)
+COMMAND_TOL = 1e-11
+COMMAND_KEYS = {"u", "u_nominal", "v", "max_command_jump"}
+RANDOM = "Formation-RandomObstacles-v0"
+THESIS = [s for s in fe.list_scenarios() if s != RANDOM]
+
+
+class Recording(fe.NashNSBBCPolicy):
+    """The reference, keeping a copy of its memory after every call (array path only)."""
+
+    def reset(self):
+        super().reset()
+        self.memory = []
+
+    def act(self, state):
+        out = super().act(state)
+        m = self._mem
+        self.memory.append({k: m[k].copy() for k in ("side_out", "ref_side_out", "dp", "dv")})
+        return out
+
+
+def close(a, b, what, tol=TOL):
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape, what
+    if a.dtype == bool or np.issubdtype(a.dtype, np.integer):
+        assert np.array_equal(a, b), f"{what}: {int((a != b).sum())} entries differ"
+        return
+    finite = np.isfinite(a)
+    assert np.array_equal(finite, np.isfinite(b)) and np.array_equal(a[~finite], b[~finite]), what
+    scale = max(1.0, float(np.abs(a[finite]).max(initial=0.0)))
+    err = float(np.abs(a[finite] - b[finite]).max(initial=0.0))
+    assert err <= tol * scale, f"{what}: off by {err:.3g} (scale {scale:.3g})"
+
+
+def compare(sc, policy, seed):
+    """Run both ways; check every recorded array, the metrics and (for the reference) the memory."""
+    a = fe.simulate(sc, policy, seed, compiled=False)
+    arr = list(getattr(policy, "memory", []))         # the array run's memory, step by step
+    b = fe.simulate(sc, policy, seed, compiled=True)
+    for k in ("t", "p", "v", "p_d", "v_d", "u", "u_nominal", "safety_active", "saturated", "obs_p", "obs_present",
+              "obs_r", "player_costs", "task_active"):
+        close(getattr(a, k), getattr(b, k), f"{sc.id} seed {seed}: {k}", COMMAND_TOL if k in COMMAND_KEYS else TOL)
+    assert a.metrics.keys() == b.metrics.keys()
+    for k in a.metrics:
+        close(a.metrics[k], b.metrics[k], f"{sc.id} seed {seed}: metric {k}", COMMAND_TOL if k in COMMAND_KEYS else TOL)
+    if isinstance(policy, Recording):
+        ep = fe.Episodes(sc, 1, fe.EnvOptions(collision_penalty=0.0, reference_info=False))
+        ep.reset(seeds=[seed])
+        d = policy.safety_radius(ep.core.obs_radius)
+        d = np.zeros((1, ep.core.K)) if d is None else d
+        T = b.task_active.shape[2]
+        rec = {"p": np.zeros((sc.n_steps + 1, 1) + a.p.shape[1:]), "v": np.zeros((sc.n_steps + 1, 1) + a.p.shape[1:]),
+               "u": np.zeros((sc.n_steps, 1) + a.u.shape[1:]), "u_nom": np.zeros((sc.n_steps, 1) + a.u.shape[1:]),
+               "active": np.zeros((sc.n_steps, 1, a.u.shape[1]), bool),
+               "sat": np.zeros((sc.n_steps, 1, a.u.shape[1]), bool),
+               "tasks": np.zeros((sc.n_steps, 1, a.u.shape[1], T), bool), "costs": np.zeros((1, a.u.shape[1]))}
+        mem = rollout.run(policy.rollout_plan(), ep.core, sc.n_steps, d, rec)
+        if policy.avoid == "leader":
+            close(np.stack([m["ref_side_out"][0] for m in arr]), mem["side"][:, 0], f"{sc.id}: kept sides")
+            close(np.stack([np.stack([m["dp"][0], m["dv"][0]]) for m in arr]), mem["offset"][:, 0],
+                  f"{sc.id}: the shaped reference's offset")
+        elif policy.avoid == "all":
+            close(np.stack([m["side_out"][0] for m in arr]), mem["side"][:, 0], f"{sc.id}: kept sides")
+        close(a.u, rec["u"][:, 0], f"{sc.id}: run() commands", COMMAND_TOL)
+
+
+def test_the_mode_is_what_the_environment_says():
+    assert jit.UNAVAILABLE is None                      # numba is a dependency
+    assert jit.JIT == (os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0"))
+
+
+@pytest.mark.parametrize("sid", THESIS)
+def test_every_thesis_scenario_with_its_reference(sid):
+    sc = fe.get_scenario(sid)
+    policy = Recording(sc, params=fe.NASH_NSB_PRESETS[sc.reference_policy])
+    assert policy.rollout_plan() is not None
+    compare(sc, policy, 0)
+
+
+@pytest.mark.parametrize("seed", range(50))
+def test_random_obstacles(seed):
+    sc = fe.get_scenario(RANDOM)
+    compare(sc, Recording(sc), seed)
+
+
+VARIANTS = {
+    "nash alone": ("Formation-OncomingBigObstacle-v0", dict(avoid="none")),
+    "leader, feed-forward to the leader only": ("Formation-StaticObstacleLeader-v0",
+                                                dict(avoid="leader", broadcast_reference_acceleration=False)),
+    "no clusters, no team sides": ("Formation-TwoObstaclesSideBySide-v1",
+                                   dict(nsb=fe.NSBParams(enclose_clusters=False, team_sides=False))),
+    "the thesis's level, no push": ("Formation-StaticObstacle-v0",
+                                    dict(nsb=fe.NSBParams(level="thesis", min_slide=0.0))),
+    "vehicles not obstacles, no saturation": ("Formation-TwoObstaclesInLine-v0",
+                                              dict(vehicle_safety_distance=None, saturate=False)),
+}
+
+
+@pytest.mark.parametrize("name", VARIANTS)
+def test_settings_of_the_reference(name):
+    sid, changes = VARIANTS[name]
+    sc = fe.get_scenario(sid)
+    policy = Recording(sc, params=dataclasses.replace(fe.NashNSBParams(), **changes))
+    compare(sc, policy, 3)
+
+
+@pytest.mark.parametrize("sid", ["Formation-Free-v0", "Formation-AppearingBigObstacle-v0", RANDOM])
+def test_the_zero_floor(sid):
+    sc = fe.get_scenario(sid)
+    policy = fe.make_policy("zero", sc)
+    assert policy.rollout_plan().mode == "zero"
+    compare(sc, policy, 5)
+
+
+def test_a_batch_of_seeds_equals_each_seed_alone():
+    sc = fe.get_scenario(RANDOM)
+    policy = fe.NashNSBBCPolicy(sc)
+    rows = fe.simulate_batch(sc, policy, [4, 9, 4], compiled=True)
+    for seed, row in zip([4, 9, 4], rows, strict=True):
+        alone = fe.simulate(sc, policy, seed, compiled=True)
+        for k in ("p", "u", "task_active", "player_costs"):
+            assert np.array_equal(getattr(row, k), getattr(alone, k))
+        assert row.metrics == alone.metrics
+
+
+def test_the_default_runs_compiled_where_a_plan_exists(monkeypatch):
+    """compiled=None takes the kernel for a plan (and the array loop for a policy without one)."""
+    sc = fe.get_scenario("Formation-StaticObstacle-v0")
+    calls = []
+    real = rollout.run
+    monkeypatch.setattr(rollout, "run", lambda *a: calls.append(1) or real(*a))
+    fe.simulate(sc, fe.NashNSBBCPolicy(sc))
+    assert calls == ([1] if jit.JIT else [])          # plain-Python kernels are not the default
+    fe.simulate(sc, fe.make_policy("nash-nsb-thesis", sc))       # the switched layer has no plan
+    fe.simulate(sc, lambda s: np.zeros((s.shape[0], 10, 2)))
+    assert len(calls) == (1 if jit.JIT else 0)
+
+
+def test_what_has_no_plan_is_refused_when_insisted_on():
+    sc = fe.get_scenario("Formation-StaticObstacle-v0")
+    with pytest.raises(InvalidArgumentError, match="offers no compiled plan"):
+        fe.simulate(sc, fe.make_policy("nash-nsb-thesis", sc), compiled=True)
+    with pytest.raises(InvalidArgumentError, match="one policy shared by every row"):
+        fe.simulate_batch(sc, [fe.NashNSBBCPolicy(sc)], [0], compiled=True)
+    with pytest.raises(InvalidArgumentError, match="compiled must be True, False or None"):
+        fe.simulate(sc, fe.NashNSBBCPolicy(sc), compiled="yes")
+
+    class Changed(fe.NashNSBBCPolicy):
+        def _act(self, arr):
+            return super()._act(arr)
+
+    assert Changed(sc).rollout_plan() is None           # a subclass changing the law steps the array code
+
+
+def test_a_command_beyond_the_bound_is_refused_as_by_the_array_loop():
+    sc = fe.get_scenario("Formation-OncomingBigObstacle-v0")
+    sc = dataclasses.replace(sc, u_max=0.5)
+    policy = fe.NashNSBBCPolicy(sc, saturate=False)
+    msgs = []
+    for compiled in (False, True):
+        with pytest.raises(InvalidArgumentError, match="outside the bound") as exc:
+            fe.simulate(sc, policy, compiled=compiled)
+        msgs.append(str(exc.value))
+    assert msgs[0] == msgs[1]
+
+
+def test_without_numba_the_array_loop_runs_and_says_so(monkeypatch):
+    from formation_env.envs import simulate as sim_module
+
+    sc = fe.get_scenario("Formation-StaticObstacle-v0")
+    monkeypatch.setattr(jit, "UNAVAILABLE", "numba is not installed (test)")
+    monkeypatch.setattr(sim_module, "_warned_missing", False)
+    with pytest.warns(RuntimeWarning, match="numba is not installed"):
+        fe.simulate(sc, fe.NashNSBBCPolicy(sc))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                  # once per process
+        fe.simulate(sc, fe.NashNSBBCPolicy(sc))
+    with pytest.raises(InvalidArgumentError, match="compiled=True: numba is not installed"):
+        fe.simulate(sc, fe.NashNSBBCPolicy(sc), compiled=True)
+
+
+def test_a_changed_source_drops_the_cached_kernels(tmp_path):
+    (tmp_path / "a.py").write_text("x = 1\n")
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    (cache / "a.f-1.py311.nbi").write_text("index")
+    jit._drop_stale_cache(tmp_path)
+    assert not (cache / "a.f-1.py311.nbi").exists()      # no digest yet: dropped
+    (cache / "a.f-1.py311.nbi").write_text("index")
+    jit._drop_stale_cache(tmp_path)
+    assert (cache / "a.f-1.py311.nbi").exists()          # unchanged sources: kept
+    (tmp_path / "a.py").write_text("x = 2\n")
+    jit._drop_stale_cache(tmp_path)
+    assert not (cache / "a.f-1.py311.nbi").exists()      # one source changed: dropped
+
+
+@pytest.mark.skipif(not jit.JIT, reason="this is the plain-Python run already")
+def test_the_same_checks_with_the_kernels_as_plain_python():
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    here = Path(__file__)
+    out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(here)],
+                         cwd=here.parents[1], env=env, capture_output=True, text=True, timeout=1800)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    assert " passed" in out.stdout and "failed" not in out.stdout
