@@ -100,14 +100,18 @@ def _episodes(p0, v0, p_tab, v_tab, a_tab, obs_p, obs_v, present, d, gain, t, dt
         u_nash = np.empty((N, m))
         err = np.empty((N, 2 * m))
         per = np.empty(q + 2)
+        u = np.zeros((N, m))
+        a_nom = np.empty((1, m))
+        p_r = np.empty((1, m))
+        v_r = np.empty((1, m))
         for k in range(S):
             p_h[k, b] = p
             v_h[k, b] = v
             pd, vd, a_ref = p_tab[k], v_tab[k], a_tab[k]
             # ---------------------------------------------------------------- the policy
-            u = np.zeros((N, m))
             tasks = task_h[k, b]
             if mode == 0:
+                u[:, :] = 0.0
                 un_h[k, b] = 0.0
             else:
                 if mode == 3:
@@ -115,9 +119,6 @@ def _episodes(p0, v0, p_tab, v_tab, a_tab, obs_p, obs_v, present, d, gain, t, dt
                         h = t[k] - t[k - 1]
                         for c in range(m):
                             dp[c], dv[c] = dp[c] + h * dv[c] + (0.5 * h * h) * da[c], dv[c] + h * da[c]
-                    a_nom = np.empty((1, m))
-                    p_r = np.empty((1, m))
-                    v_r = np.empty((1, m))
                     for c in range(m):
                         a_nom[0, c] = a_ref[c] - kp_ref * dp[c] - kd_ref * dv[c]
                         p_r[0, c] = pd[leader, c] + dp[c]
@@ -158,7 +159,7 @@ def _episodes(p0, v0, p_tab, v_tab, a_tab, obs_p, obs_v, present, d, gain, t, dt
                     for i in range(N):
                         act_h[k, b, i] = act[i].any()
                 else:
-                    u = u_nash.copy()
+                    u[:, :] = u_nash
                 if saturate:
                     for i in range(N):
                         for c in range(m):

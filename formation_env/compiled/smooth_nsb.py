@@ -366,7 +366,7 @@ def smooth_command(p, v, u_nom, obs_p, obs_v, present, d, side_prev, k_p, k_d, t
     b_o = np.zeros((N, 0))
     weight_o = np.zeros(0)
     if K:
-        if enclose:
+        if enclose and K > 1:              # one obstacle is never a cluster
             env_c, env_v, env_d, root, member = clusters(obs_p, obs_v, d, present, cluster_gap)
         else:
             env_c, env_v, env_d = obs_p, obs_v, d
