@@ -11,7 +11,9 @@ Cases, all with 10 agents, interleaved and repeated (medians reported):
   actions with ``reference_info=True`` (the reference's action computed for the infos);
 * whole episodes one at a time: ``formation_env.simulate`` with the reference (and with zero
   actions) against navground's C++ ``world.run`` of the same team with ORCA and the moving
-  obstacle (:func:`navground_world`), 400 steps of 0.1 s each;
+  obstacle (:func:`navground_world`), 400 steps of 0.1 s each; ``simulate`` runs as users get
+  it, the whole episode in the compiled kernel (:mod:`formation_env.compiled`, compiled once
+  before timing), metrics computed from the recorded arrays;
 * MPE2 ``simple_spread_v3`` and ``simple_formation_v1`` (N = 10, continuous actions), one env;
 * VMAS ``navigation`` (n_agents = 10) on the CPU at each B;
 * JaxMARL's MPE ``simple_spread`` (10 agents, continuous actions) at each B: a jitted vmapped

@@ -21,15 +21,17 @@ from .smooth_nsb import smooth_command
 
 
 def _settings(plan: RolloutPlan, scenario) -> tuple[np.ndarray, np.ndarray]:
-    """The plan as the kernel's float and integer settings."""
+    """The plan as the kernel's float and integer settings (their order: ``_episodes``'s first lines)."""
     pr = plan.params
     leader = scenario.formation.leader
     if pr is None:
-        return np.zeros(10), np.array([MODES[plan.mode], leader, 0, 0, 0, 0, 0])
+        fs = np.zeros(10)
+        fs[-1] = scenario.control_weight
+        return fs, np.array([MODES[plan.mode], leader, 0, 0, 0, 0, 0])
     n = pr.nsb
     vd = -1.0 if pr.vehicle_safety_distance is None else float(pr.vehicle_safety_distance)
     fs = np.array([pr.leader_return_stiffness, scenario.u_max, n.k_p, n.k_d, n.min_slide, n.obstacle_weight,
-                   n.vehicle_weight, n.cluster_gap, vd, 0.0])
+                   n.vehicle_weight, n.cluster_gap, vd, scenario.control_weight])
     ints = np.array([MODES[plan.mode], leader, pr.broadcast_reference_acceleration, pr.saturate,
                      n.level == "thesis", n.enclose_clusters, n.team_sides])
     return fs, ints
@@ -58,7 +60,6 @@ def run(plan: RolloutPlan, core, steps: int, safety_radius: np.ndarray, rec: dic
         present[b] = t[:, None] >= core.obs_appear[b]
     edges = core._edges
     fs, ints = _settings(plan, sc)
-    fs[-1] = sc.control_weight
     I, J = np.triu_indices(N, 1)
     leader_mode = plan.mode == "leader"
     side = np.zeros((steps, B, 1 if leader_mode else N, K if leader_mode else rec["tasks"].shape[3]))

@@ -79,12 +79,16 @@ def read_rows(path) -> list[dict]:
 
 def platform_info() -> dict:
     """What a row's bit-equality depends on: versions of the package and its numerics, and the CPU."""
-    from importlib.metadata import version
+    from importlib.metadata import PackageNotFoundError, version
 
     import scipy
 
+    try:  # the compiled episode loop's compiler (formation_env.compiled); absent: the array code ran
+        numba = version("numba")
+    except PackageNotFoundError:
+        numba = None
     return {"formation_env": version("formation_env"), "numpy": np.__version__, "scipy": scipy.__version__,
-            "python": platform.python_version(), "machine": platform.machine(), "cpu": _cpu_name()}
+            "numba": numba, "python": platform.python_version(), "machine": platform.machine(), "cpu": _cpu_name()}
 
 
 def _cpu_name() -> str:
