@@ -8,10 +8,11 @@
 >>> import gymnasium as gym
 >>> env = gym.make("Formation-MovingObstacle-v0")                          # Gymnasium
 
-Layers (each imports only those above it in this list): :mod:`.sim` (physics, the task,
+Layers (each imports only those above it in this list): :mod:`.compiled` (numba kernels on
+plain arrays, the twins of the control layer's laws: one step of the reference, a whole
+episode; it imports nothing else of the package), :mod:`.sim` (physics, the task,
 the batched core), :mod:`.scenarios` (the scenario registry), :mod:`.control` (the policy
-interface and registry, the game, NSB, the reference controller), :mod:`.compiled` (the
-reference's whole episode as one numba kernel, the twin of the control layer's laws), :mod:`.envs` (the step
+interface and registry, the game, NSB, the reference controller), :mod:`.envs` (the step
 pipeline and the front ends), :mod:`.suite` (evaluation and figures), :mod:`.cli`.
 """
 

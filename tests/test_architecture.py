@@ -1,4 +1,4 @@
-"""The layout's rules, checked on the import graph: sim <- scenarios <- control <- compiled <- envs <- suite <- cli.
+"""The layout's rules, checked on the import graph: compiled, sim <- scenarios <- control <- envs <- suite <- cli.
 
 Every ``import`` and ``from ... import`` statement of every module of ``formation_env`` is
 read from its syntax tree (lazy imports inside functions included), resolved to a module
@@ -18,8 +18,8 @@ PKG = Path(__file__).resolve().parents[1] / "formation_env"
 ALLOWED = {
     "sim": {"sim"},
     "scenarios": {"sim", "scenarios"},
-    "control": {"sim", "scenarios", "control"},  # a policy may be built from a registered ID
-    "compiled": {"sim", "scenarios", "control", "compiled"},   # kernels twin the control layer's laws
+    "compiled": {"compiled"},                     # kernels on plain arrays: the controllers call them
+    "control": {"sim", "scenarios", "compiled", "control"},  # a policy may be built from a registered ID
     "envs": {"sim", "scenarios", "control", "compiled", "envs"},
     "suite": {"sim", "scenarios", "control", "compiled", "envs", "suite"},
 }

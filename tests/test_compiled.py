@@ -38,7 +38,10 @@ THESIS = [s for s in fe.list_scenarios() if s != RANDOM]
 
 
 class Recording(fe.NashNSBBCPolicy):
-    """The reference, keeping a copy of its memory after every call (array path only)."""
+    """The reference's array code, keeping a copy of its memory after every call."""
+
+    def __init__(self, sc, **kw):
+        super().__init__(sc, compiled=False, **kw)
 
     def reset(self):
         super().reset()
@@ -64,17 +67,28 @@ def close(a, b, what, tol=TOL):
     assert err <= tol * scale, f"{what}: off by {err:.3g} (scale {scale:.3g})"
 
 
+def same_episode(a, b, what):
+    for k in ("t", "p", "v", "p_d", "v_d", "u", "u_nominal", "safety_active", "saturated", "obs_p", "obs_present",
+              "obs_r", "player_costs", "task_active"):
+        close(getattr(a, k), getattr(b, k), f"{what}: {k}", COMMAND_TOL if k in COMMAND_KEYS else TOL)
+    assert a.metrics.keys() == b.metrics.keys()
+    for k in a.metrics:
+        close(a.metrics[k], b.metrics[k], f"{what}: metric {k}", COMMAND_TOL if k in COMMAND_KEYS else TOL)
+
+
 def compare(sc, policy, seed):
-    """Run both ways; check every recorded array, the metrics and (for the reference) the memory."""
+    """Run three ways; check every recorded array, the metrics and (for the reference) the memory.
+
+    The array loop with the policy's array code (the reference), the compiled episode, and for
+    the reference the array loop with the compiled step in ``act`` (what the environments call).
+    """
     a = fe.simulate(sc, policy, seed, compiled=False)
     arr = list(getattr(policy, "memory", []))         # the array run's memory, step by step
     b = fe.simulate(sc, policy, seed, compiled=True)
-    for k in ("t", "p", "v", "p_d", "v_d", "u", "u_nominal", "safety_active", "saturated", "obs_p", "obs_present",
-              "obs_r", "player_costs", "task_active"):
-        close(getattr(a, k), getattr(b, k), f"{sc.id} seed {seed}: {k}", COMMAND_TOL if k in COMMAND_KEYS else TOL)
-    assert a.metrics.keys() == b.metrics.keys()
-    for k in a.metrics:
-        close(a.metrics[k], b.metrics[k], f"{sc.id} seed {seed}: metric {k}", COMMAND_TOL if k in COMMAND_KEYS else TOL)
+    same_episode(a, b, f"{sc.id} seed {seed}, compiled episode")
+    if isinstance(policy, Recording):
+        stepped = fe.NashNSBBCPolicy(sc, params=policy.params, compiled=True)
+        same_episode(a, fe.simulate(sc, stepped, seed, compiled=False), f"{sc.id} seed {seed}, compiled act")
     if isinstance(policy, Recording):
         ep = fe.Episodes(sc, 1, fe.EnvOptions(collision_penalty=0.0, reference_info=False))
         ep.reset(seeds=[seed])
@@ -234,3 +248,36 @@ def test_the_same_checks_with_the_kernels_as_plain_python():
                          cwd=here.parents[1], env=env, capture_output=True, text=True, timeout=1800)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     assert " passed" in out.stdout and "failed" not in out.stdout
+
+
+def test_the_compiled_act_keeps_the_memory_rules():
+    """Calls at the same time repeat, later ones advance, earlier ones restart, as in the array code."""
+    sc = fe.get_scenario("Formation-StaticObstacleLeader-v0")
+    env = fe.parallel_env(sc.id)
+    env.reset(seed=1)
+    states = []
+    ref = fe.NashNSBBCPolicy(sc, compiled=True)
+    for _ in range(120):                                  # up to the obstacle, the reference shaped
+        s = env.state()
+        states.append(s)
+        u = ref(s)
+        env.step({a: u[i].astype(np.float32) for i, a in enumerate(env.agents)})
+    calls = [0, 1, 1, 2, 3, 60, 61, 61, 119, 5, 6, 7]       # repeat, advance, restart
+    out = {}
+    for compiled in (False, True):
+        pol = fe.NashNSBBCPolicy(sc, compiled=compiled)
+        out[compiled] = np.stack([pol(states[k]) for k in calls])
+        batch = np.stack([states[k] for k in (3, 60, 119)])
+        out[compiled, "batch"] = np.stack([pol(batch), pol(batch)])
+    close(out[False], out[True], "single calls", COMMAND_TOL)
+    close(out[False, "batch"], out[True, "batch"], "batched calls", COMMAND_TOL)
+
+
+def test_compiled_act_is_refused_where_it_has_no_law():
+    sc = fe.get_scenario("Formation-StaticObstacle-v0")
+    env = fe.parallel_env(sc.id)
+    env.reset(seed=0)
+    with pytest.raises(InvalidArgumentError, match="no compiled law"):
+        fe.NashNSBBCPolicy(sc, params=fe.NASH_NSB_PRESETS["nash-nsb-thesis"], compiled=True)(env.state())
+    with pytest.raises(fe.ArgumentTypeError, match="compiled must be True, False or None"):
+        fe.NashNSBBCPolicy(sc, compiled="yes")

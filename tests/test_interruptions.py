@@ -46,8 +46,13 @@ def kill_at_random(cmd, delays, *, cwd=None, after=None) -> list[str]:
 
 def test_the_evaluator_survives_kill_9_at_random_moments(tmp_path):
     out = tmp_path / "suite"
-    # enough episodes that an attempt outlives the kill delays (a task of up to 25 seeds runs as one batch)
-    args = ["evaluate", "--policies", "nash-nsb-all", "zero", "--scenarios", *GRID, "--seeds", "150",
+    # enough episodes that an attempt outlives the kill delays (a task of up to 25 seeds runs as one batch,
+    # an episode of these policies compiled in a few ms); the kernels compiled here first, so that the
+    # attempts load them from the cache instead of spending their time compiling
+    seeds = 600
+    total = 2 * len(GRID) * seeds
+    evaluate(["nash-nsb-all", "zero"], GRID[:1], [0], tmp_path / "warm", figures=False, progress=False)
+    args = ["evaluate", "--policies", "nash-nsb-all", "zero", "--scenarios", *GRID, "--seeds", str(seeds),
             "--out", str(out), "--no-figures"]
     rng = random.Random(0)
     counts = []                                               # rows on disk after each killed attempt
@@ -57,14 +62,14 @@ def test_the_evaluator_survives_kill_9_at_random_moments(tmp_path):
                                                           if (out / "episodes.jsonl").exists() else 0))
     print("evaluator attempts:", outcomes, "rows after each kill:", counts)
     assert outcomes.count("killed") >= 3, outcomes
-    assert sum(0 < c < 600 for c in counts) >= 2, counts      # kills that landed while rows were written
+    assert sum(0 < c < total for c in counts) >= 2, counts    # kills that landed while rows were written
     assert set(outcomes) <= {"killed", "0"}, outcomes          # no attempt failed on what a kill left
     done = subprocess.run([sys.executable, "-m", "formation_env", *args], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     rows = read_rows(out / "episodes.jsonl")
     keys = [(r["policy"], r["scenario"], r["seed"]) for r in rows]
-    assert len(keys) == len(set(keys)) == 600                 # every episode once: none lost, none twice
-    fresh = evaluate(["nash-nsb-all", "zero"], GRID, list(range(150)), tmp_path / "fresh", figures=False,
+    assert len(keys) == len(set(keys)) == total               # every episode once: none lost, none twice
+    fresh = evaluate(["nash-nsb-all", "zero"], GRID, list(range(seeds)), tmp_path / "fresh", figures=False,
                      progress=False)
     strip = lambda r: {k: v for k, v in r.items() if k != "timing"}  # noqa: E731
     by_key = {(r["policy"], r["scenario"], r["seed"]): strip(r) for r in rows}

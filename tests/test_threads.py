@@ -41,6 +41,7 @@ def test_a_big_batch_steps_on_one_blas_thread_and_gives_the_setting_back(seen):
     before = blas_threads()
     env = fe.FormationVectorEnv(PIN_ROWS, scenario=SID, reference_info=True, blas_threads=1)
     env._ep.reference.blas_threads = 1
+    env._ep.reference.compiled = False      # its array code: the compiled step calls no BLAS
     env.reset(seed=0)
     env.step(np.zeros(env.action_space.shape, np.float32))
     assert seen["core"] and all(t == [1] * len(t) for t in seen["core"])
@@ -68,7 +69,7 @@ def test_a_policy_call_on_many_states_is_pinned_and_can_be_given_more(seen):
     sc = fe.get_scenario(SID)
     env = fe.FormationVectorEnv(PIN_ROWS, scenario=SID)
     states, _ = env.reset(seed=0)
-    policy = fe.NashNSBBCPolicy(sc)
+    policy = fe.NashNSBBCPolicy(sc, compiled=False)                     # the compiled step calls no BLAS
     policy.act(states)
     assert seen["layer"][-1] == before                                  # the default leaves BLAS alone
     policy.blas_threads = 1

@@ -8,9 +8,16 @@ Each kernel mirrors an array function of :mod:`formation_env.control` or
 
 * :mod:`.smooth_nsb`: the smooth obstacle layer of one batch row
   (:mod:`formation_env.control.nsb_smooth`);
-* :mod:`.rollout`: the episode loop (dynamics, the Nash product, the obstacle layer and its
-  memory, saturation, the recorded arrays and the running costs).
+* :mod:`.reference`: one step of the reference's law (Nash product, the obstacle layer,
+  saturation) for a row and for a batch: what ``NashNSBBCPolicy.act`` calls;
+* :mod:`.rollout`: the episode loop (that step, the memory, the recorded arrays, the
+  running costs, the dynamics).
 
+The kernels import nothing else of the package (settings come as arrays: the plan's
+:meth:`~formation_env.control.policy.RolloutPlan.settings`), so the controllers, one layer
+up, can call them.
+
+:class:`~formation_env.NashNSBBCPolicy` computes each call here (its ``compiled`` option), and
 :func:`formation_env.simulate` runs an episode here when its policy offers a plan
 (:meth:`Policy.rollout_plan`, a :class:`~formation_env.control.policy.RolloutPlan`) and numba is
 installed; otherwise it steps the array code. Nothing here imports numba until an episode

@@ -15,29 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control.policy import MODES, RolloutPlan
 from .jit import jit
-from .smooth_nsb import smooth_command
+from .reference import policy_row
 
 
-def _settings(plan: RolloutPlan, scenario) -> tuple[np.ndarray, np.ndarray]:
-    """The plan as the kernel's float and integer settings (their order: ``_episodes``'s first lines)."""
-    pr = plan.params
-    leader = scenario.formation.leader
-    if pr is None:
-        fs = np.zeros(10)
-        fs[-1] = scenario.control_weight
-        return fs, np.array([MODES[plan.mode], leader, 0, 0, 0, 0, 0])
-    n = pr.nsb
-    vd = -1.0 if pr.vehicle_safety_distance is None else float(pr.vehicle_safety_distance)
-    fs = np.array([pr.leader_return_stiffness, scenario.u_max, n.k_p, n.k_d, n.min_slide, n.obstacle_weight,
-                   n.vehicle_weight, n.cluster_gap, vd, scenario.control_weight])
-    ints = np.array([MODES[plan.mode], leader, pr.broadcast_reference_acceleration, pr.saturate,
-                     n.level == "thesis", n.enclose_clusters, n.team_sides])
-    return fs, ints
-
-
-def run(plan: RolloutPlan, core, steps: int, safety_radius: np.ndarray, rec: dict) -> dict:
+def run(plan, core, steps: int, safety_radius: np.ndarray, rec: dict) -> dict:
     """Run ``steps`` steps of every row of a freshly reset ``core`` under ``plan``.
 
     ``safety_radius`` (B, K) is the policy's ``d`` of every row's obstacles; ``rec`` holds the
@@ -59,7 +41,7 @@ def run(plan: RolloutPlan, core, steps: int, safety_radius: np.ndarray, rec: dic
         obs_p[b] = core.obs_center[b] + core.obs_velocity[b] * t[:, None, None]
         present[b] = t[:, None] >= core.obs_appear[b]
     edges = core._edges
-    fs, ints = _settings(plan, sc)
+    fs, ints = plan.settings(sc)
     I, J = np.triu_indices(N, 1)
     leader_mode = plan.mode == "leader"
     side = np.zeros((steps, B, 1 if leader_mode else N, K if leader_mode else rec["tasks"].shape[3]))
@@ -80,15 +62,10 @@ def _episodes(p0, v0, p_tab, v_tab, a_tab, obs_p, obs_v, present, d, gain, t, dt
     B, N, m = p0.shape
     S = u_h.shape[0]
     K = obs_p.shape[2]
-    mode, leader, broadcast, saturate = ints[0], ints[1], ints[2], ints[3]
-    thesis, enclose, team_sides = ints[4] != 0, ints[5] != 0, ints[6] != 0
-    kp_ref, u_max, k_p, k_d, min_slide, w_obs, w_veh, gap, vdist, r_ctrl = (
-        fs[0], fs[1], fs[2], fs[3], fs[4], fs[5], fs[6], fs[7], fs[8], fs[9])
-    kd_ref = 2 * kp_ref ** 0.5
+    mode, leader, r_ctrl = ints[0], ints[1], fs[9]
     deg = incident.shape[1] - 1
     q = lam.shape[0] - 2
     half = 0.5 * dt * dt
-    no_pairs = I[:0]
     for b in range(B):
         p = p0[b].copy()
         v = v0[b].copy()
@@ -96,77 +73,25 @@ def _episodes(p0, v0, p_tab, v_tab, a_tab, obs_p, obs_v, present, d, gain, t, dt
         dp = np.zeros(m)
         dv = np.zeros(m)
         da = np.zeros(m)
-        e = np.empty((2 * N, m))
-        ff = np.empty((N, m))
-        u_nash = np.empty((N, m))
         err = np.empty((N, 2 * m))
         per = np.empty(q + 2)
         u = np.zeros((N, m))
-        a_nom = np.empty((1, m))
-        p_r = np.empty((1, m))
-        v_r = np.empty((1, m))
         for k in range(S):
             p_h[k, b] = p
             v_h[k, b] = v
-            pd, vd, a_ref = p_tab[k], v_tab[k], a_tab[k]
+            pd, vd = p_tab[k], v_tab[k]
             # ---------------------------------------------------------------- the policy
-            tasks = task_h[k, b]
-            if mode == 0:
-                u[:, :] = 0.0
-                un_h[k, b] = 0.0
-            else:
-                if mode == 3:
-                    if k > 0:                               # the shaped reference, one step on
-                        h = t[k] - t[k - 1]
-                        for c in range(m):
-                            dp[c], dv[c] = dp[c] + h * dv[c] + (0.5 * h * h) * da[c], dv[c] + h * da[c]
-                    for c in range(m):
-                        a_nom[0, c] = a_ref[c] - kp_ref * dp[c] - kd_ref * dv[c]
-                        p_r[0, c] = pd[leader, c] + dp[c]
-                        v_r[0, c] = vd[leader, c] + dv[c]
-                    a_r, act_r, side = smooth_command(p_r, v_r, a_nom, obs_p[b, k], obs_v[b], present[b, k], d[b],
-                                                      side, k_p, k_d, thesis, min_slide, w_obs, w_veh, enclose,
-                                                      gap, team_sides, -1.0, no_pairs, no_pairs)
-                    for c in range(m):
-                        da[c] = a_r[0, c] - a_ref[c]
-                    for i in range(N):
-                        for c in range(m):
-                            ff[i, c] = a_r[0, c] if (broadcast or i == leader) else a_ref[c]
-                    tasks[leader] = act_r[0]
-                    act_h[k, b, leader] = act_r[0].any()
-                    side_h[k, b] = side
-                    offset_h[k, b, 0] = dp
-                    offset_h[k, b, 1] = dv
-                else:
-                    for i in range(N):
-                        ff[i] = a_ref
-                for i in range(N):
-                    for c in range(m):
-                        e[2 * i, c] = (p[i, c] - pd[i, c]) - dp[c] if mode == 3 else p[i, c] - pd[i, c]
-                        e[2 * i + 1, c] = (v[i, c] - vd[i, c]) - dv[c] if mode == 3 else v[i, c] - vd[i, c]
-                for i in range(N):                          # u_nash = ff - K e, per axis
-                    for c in range(m):
-                        s = 0.0
-                        for j in range(2 * N):
-                            s += gain[i, j] * e[j, c]
-                        u_nash[i, c] = ff[i, c] - s
-                un_h[k, b] = u_nash
-                if mode == 2:
-                    u, act, side = smooth_command(p, v, u_nash, obs_p[b, k], obs_v[b], present[b, k], d[b], side,
-                                                  k_p, k_d, thesis, min_slide, w_obs, w_veh, enclose, gap,
-                                                  team_sides, vdist, I, J)
-                    tasks[:, :] = act
-                    side_h[k, b] = side
-                    for i in range(N):
-                        act_h[k, b, i] = act[i].any()
-                else:
-                    u[:, :] = u_nash
-                if saturate:
-                    for i in range(N):
-                        for c in range(m):
-                            if abs(u[i, c]) > u_max:
-                                sat_h[k, b, i] = True
-                            u[i, c] = min(max(u[i, c], -u_max), u_max)
+            if mode == 3 and k > 0:                         # the shaped reference, one step on
+                h = t[k] - t[k - 1]
+                for c in range(m):
+                    dp[c], dv[c] = dp[c] + h * dv[c] + (0.5 * h * h) * da[c], dv[c] + h * da[c]
+            side, da = policy_row(p, v, p_tab[k], v_tab[k], a_tab[k], obs_p[b, k], obs_v[b], present[b, k], d[b],
+                                  side, dp, dv, gain, fs, ints, I, J, u, un_h[k, b], act_h[k, b], sat_h[k, b],
+                                  task_h[k, b])
+            if mode >= 2:
+                side_h[k, b] = side
+            offset_h[k, b, 0] = dp
+            offset_h[k, b, 1] = dv
             u_h[k, b] = u
             # ---------------------------------------------------------------- the running costs
             for i in range(N):

@@ -13,7 +13,6 @@ import math
 
 import numpy as np
 
-from ..control.nsb_smooth import ENCLOSING_PULL, NEWTON_STEPS
 from .jit import jit
 
 
@@ -258,7 +257,7 @@ def _cholesky_solve(H, g):
 
 
 @jit
-def solve(u0, r_o, b_o, weight_o, r_v, b_v, I, J, w_v):
+def solve(u0, r_o, b_o, weight_o, r_v, b_v, I, J, w_v, newton_steps):
     """The team QP of one row by damped Newton (``_solve``): commands, binding constraints."""
     N, T, m = r_o.shape
     P = I.shape[0]
@@ -279,7 +278,7 @@ def solve(u0, r_o, b_o, weight_o, r_v, b_v, I, J, w_v):
     gv_new = np.empty(P)
     g = np.empty(n)
     H = np.empty((n, n))
-    for _ in range(NEWTON_STEPS):
+    for _ in range(newton_steps):
         # gradient: (a - u0) - sum_c w_c gap_c g_c
         gg = 0.0
         xx = 0.0
@@ -349,11 +348,13 @@ def solve(u0, r_o, b_o, weight_o, r_v, b_v, I, J, w_v):
 
 @jit
 def smooth_command(p, v, u_nom, obs_p, obs_v, present, d, side_prev, k_p, k_d, thesis, min_slide,
-                   obstacle_weight, vehicle_weight, enclose, cluster_gap, team_sides, vehicle_distance, I, J):
+                   obstacle_weight, vehicle_weight, enclose, cluster_gap, team_sides, vehicle_distance, I, J,
+                   enclosing_pull, newton_steps):
     """One row's commands (N, m), binding tasks (N, K + V) and kept sides (N, K + V).
 
     ``vehicle_distance < 0``: vehicles are not obstacles of one another (V = 0), else V = N
-    and ``I``, ``J`` are the pairs ``i < j`` in ``np.triu_indices`` order.
+    and ``I``, ``J`` are the pairs ``i < j`` in ``np.triu_indices`` order. ``enclosing_pull`` and
+    ``newton_steps`` are the array module's ``ENCLOSING_PULL`` and ``NEWTON_STEPS``.
     """
     N, m = p.shape
     K = obs_p.shape[0]
@@ -405,7 +406,7 @@ def smooth_command(p, v, u_nom, obs_p, obs_v, present, d, side_prev, k_p, k_d, t
                 if not there[t]:
                     b_o[i, t] = -np.inf
                 if t >= K:          # a vehicle inside a cluster's new circle is led out gently
-                    b_o[i, t] = min(b_o[i, t], ENCLOSING_PULL)
+                    b_o[i, t] = min(b_o[i, t], enclosing_pull)
                 dot = r_o[i, t, 0] * u_nom[i, 0]
                 for c in range(1, m):
                     dot += r_o[i, t, c] * u_nom[i, c]
@@ -452,7 +453,7 @@ def smooth_command(p, v, u_nom, obs_p, obs_v, present, d, side_prev, k_p, k_d, t
         broken = broken or dot - b_v[k] < 0
     if not broken:
         return u0, active, side
-    a, on_o, on_v = solve(u0, r_o, b_o, weight_o, r_v[:P], b_v[:P], I[:P], J[:P], vehicle_weight)
+    a, on_o, on_v = solve(u0, r_o, b_o, weight_o, r_v[:P], b_v[:P], I[:P], J[:P], vehicle_weight, newton_steps)
     for i in range(N):
         for k in range(K):
             active[i, k] = on_o[i, k] or (E > 0 and on_o[i, K + k])

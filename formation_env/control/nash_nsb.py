@@ -167,6 +167,11 @@ class NashNSBBCPolicy(Policy):
         names (:func:`scenario_params`).
     nsb, saturate : optional
         Replace ``params.nsb`` and ``params.saturate``.
+    compiled : bool or None, optional
+        Compute each call in the compiled kernel (:mod:`formation_env.compiled.reference`, the
+        twin of this class's array code, equal to it to rounding: ``tests/test_compiled.py``):
+        None (default) where the law has one (the smooth layer, or no avoidance) and numba is
+        installed, True to insist (refused where it cannot), False for the array code.
 
     Notes
     -----
@@ -178,8 +183,13 @@ class NashNSBBCPolicy(Policy):
     batches_rows = True
 
     def __init__(self, scenario, avoid: str | None = None, *, params: NashNSBParams | None = None,
-                 nsb: NSBParams | None = None, saturate: bool | None = None) -> None:
+                 nsb: NSBParams | None = None, saturate: bool | None = None,
+                 compiled: bool | None = None) -> None:
         super().__init__(scenario)
+        if compiled is not None and not isinstance(compiled, bool):
+            raise ArgumentTypeError(f"compiled must be True, False or None (where possible), got {compiled!r}")
+        self.compiled = compiled
+        self._kernel = None          # the compiled step's settings once resolved (False: the array code)
         scenario = self.scenario  # a registered ID resolved
         if params is None:
             params = scenario_params(scenario)
@@ -275,7 +285,38 @@ class NashNSBBCPolicy(Policy):
         new["t"] = t.copy()
         return new
 
+    def _kernel_settings(self):
+        """The compiled step's settings ``(gain, fs, ints, I, J)``, or False for the array code."""
+        if self._kernel is None:
+            self._kernel = self._resolve_kernel()
+        return self._kernel
+
+    def _resolve_kernel(self):
+        if self.compiled is False:
+            return False
+        plan = self.rollout_plan()
+        if plan is None:
+            if self.compiled:
+                raise InvalidArgumentError(
+                    f"compiled=True: this controller has no compiled law (avoid={self.avoid!r}, activation="
+                    f"{self.nsb.activation!r}, m = {self.layout.m}; the kernel runs the smooth layer in the "
+                    "plane, or no avoidance); pass compiled=None or False")
+            return False
+        from ..compiled import jit
+
+        if jit.UNAVAILABLE is not None or not jit.JIT:
+            if self.compiled and jit.UNAVAILABLE is not None:
+                raise InvalidArgumentError(f"compiled=True: {jit.UNAVAILABLE}")
+            if not self.compiled:       # no numba: the array code; NUMBA_DISABLE_JIT: not slow Python by default
+                return False
+        fs, ints = plan.settings(self.scenario)
+        I, J = np.triu_indices(self.layout.n, 1)
+        return np.ascontiguousarray(plan.gain, dtype=float), fs, ints, I.astype(np.int64), J.astype(np.int64)
+
     def _act(self, arr: np.ndarray) -> PolicyStep:
+        kernel = self._kernel_settings()
+        if kernel is not False:
+            return self._act_compiled(arr, *kernel)
         s = self.layout.unpack(arr)
         mem = self._memory(s["t"])
         d = self.params.safety_radius(s["obs_r"])
@@ -332,6 +373,34 @@ class NashNSBBCPolicy(Policy):
         return PolicyStep(u=u, u_nominal=u_nash, safety_active=nsb_active, saturated=saturated,
                           task_active=tasks)
 
+
+
+    def _act_compiled(self, arr, gain, fs, ints, I, J) -> PolicyStep:
+        """``_act`` by the compiled kernel: the same law and memory, every row in one call."""
+        from ..compiled.reference import policy_rows
+
+        s = self.layout.unpack(arr)
+        mem = self._memory(s["t"])
+        B, N, m, K = arr.shape[0], self.layout.n, self.layout.m, self.layout.k
+        d = self.params.safety_radius(s["obs_r"])
+        d = np.zeros((B, K)) if d is None else np.ascontiguousarray(d, dtype=float)
+        leader = self.avoid == "leader"
+        side_in = np.ascontiguousarray(mem["ref_side_in"] if leader else mem["side_in"])
+        T = K if leader else (side_in.shape[2] if self.avoid == "all" else 0)
+        u, u_nash = np.empty((B, N, m)), np.empty((B, N, m))
+        act, sat, tasks = np.zeros((B, N), bool), np.zeros((B, N), bool), np.zeros((B, N, T), bool)
+        side_out, da = np.empty_like(side_in), np.empty((B, m))
+        c = np.ascontiguousarray
+        policy_rows(c(s["p"]), c(s["v"]), c(s["p_d"]), c(s["v_d"]), c(s["a_ref"]), c(s["obs_p"]), c(s["obs_v"]),
+                    c(s["obs_present"]), d, side_in, c(mem["dp"]), c(mem["dv"]), gain, fs, ints, I, J,
+                    u, u_nash, act, sat, tasks, side_out, da)
+        if leader:
+            mem["da"], mem["ref_side_out"] = da, side_out
+            mem["ref_active_out"] = tasks[:, self.scenario.formation.leader][:, None]
+        elif self.avoid == "all":
+            mem["side_out"], mem["active_out"] = side_out, tasks
+        self._mem = mem
+        return PolicyStep(u=u, u_nominal=u_nash, safety_active=act, saturated=sat, task_active=tasks)
 
 
 def _from_preset(preset: str, scenario, seed=None) -> NashNSBBCPolicy:

@@ -66,7 +66,7 @@ class PolicyStep(OldSignalNames):
     saturated: np.ndarray
     task_active: np.ndarray | None = None
 
-#: the laws of the compiled episode loop (:mod:`formation_env.compiled.rollout`)
+#: the laws of the compiled kernels (:mod:`formation_env.compiled.reference`), by their codes there
 MODES = {"zero": 0, "none": 1, "all": 2, "leader": 3}
 
 
@@ -88,6 +88,31 @@ class RolloutPlan:
     mode: str
     gain: np.ndarray
     params: object = None
+
+    def settings(self, scenario) -> tuple[np.ndarray, np.ndarray]:
+        """The kernels' settings: ``fs`` (11,) float and ``ints`` (8,) int64, in this order.
+
+        ``fs``: leader return stiffness, u_max, k_p, k_d, min_slide, obstacle weight, vehicle
+        weight, cluster gap, vehicle safety distance (-1: none), control weight, the smooth
+        layer's ``ENCLOSING_PULL``. ``ints``: the mode's code (:data:`MODES`), the leader,
+        broadcast the reference's acceleration, saturate, the thesis's level, enclose clusters,
+        team sides, the smooth layer's ``NEWTON_STEPS``.
+        """
+        from .nsb_smooth import ENCLOSING_PULL, NEWTON_STEPS
+
+        leader = scenario.formation.leader
+        pr = self.params
+        if pr is None:                                   # the zero floor: nothing but the costs' weight
+            fs = np.zeros(11)
+            fs[9] = scenario.control_weight
+            return fs, np.array([MODES[self.mode], leader, 0, 0, 0, 0, 0, 0], dtype=np.int64)
+        n = pr.nsb
+        vd = -1.0 if pr.vehicle_safety_distance is None else float(pr.vehicle_safety_distance)
+        fs = np.array([pr.leader_return_stiffness, scenario.u_max, n.k_p, n.k_d, n.min_slide, n.obstacle_weight,
+                       n.vehicle_weight, n.cluster_gap, vd, scenario.control_weight, ENCLOSING_PULL])
+        ints = np.array([MODES[self.mode], leader, pr.broadcast_reference_acceleration, pr.saturate,
+                         n.level == "thesis", n.enclose_clusters, n.team_sides, NEWTON_STEPS], dtype=np.int64)
+        return fs, ints
 
 
 class Policy(abc.ABC):

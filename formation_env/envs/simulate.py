@@ -240,6 +240,8 @@ def _plan(policy, compiled: bool | None):
                                        "of their own step the array code (compiled=None)")
         return None
     plan = policy.rollout_plan()
+    if compiled is None and getattr(policy, "compiled", None) is False:
+        return None                              # a policy asked to run its array code
     if plan is None:
         if compiled:
             raise InvalidArgumentError(f"policy {policy.name!r} offers no compiled plan (its rollout_plan() is "
