@@ -15,6 +15,7 @@ import dataclasses
 import os
 import subprocess
 import sys
+import types
 import warnings
 from pathlib import Path
 
@@ -281,3 +282,25 @@ def test_compiled_act_is_refused_where_it_has_no_law():
         fe.NashNSBBCPolicy(sc, params=fe.NASH_NSB_PRESETS["nash-nsb-thesis"], compiled=True)(env.state())
     with pytest.raises(fe.ArgumentTypeError, match="compiled must be True, False or None"):
         fe.NashNSBBCPolicy(sc, compiled="yes")
+
+
+def test_a_compile_without_a_cache_is_announced_once(tmp_path, monkeypatch, capsys):
+    if not jit.JIT:
+        pytest.skip("nothing is compiled with NUMBA_DISABLE_JIT")
+    src = tmp_path / "kern.py"
+    src.write_text("def loop():\n    pass\n")
+    namespace = {}
+    exec(compile(src.read_text(), str(src), "exec"), namespace)
+
+    # what announce_compile reads of a dispatcher
+    Kernel = types.SimpleNamespace(__name__="loop", signatures=[], py_func=namespace["loop"])
+
+    monkeypatch.setattr(jit, "_announced", set())
+    jit.announce_compile(Kernel)
+    jit.announce_compile(Kernel)
+    assert capsys.readouterr().err.count("compiling the reference's kernels (kern.loop) once") == 1
+    (tmp_path / "__pycache__").mkdir()
+    (tmp_path / "__pycache__" / "kern.loop-1.py311.nbi").write_text("")
+    monkeypatch.setattr(jit, "_announced", set())
+    jit.announce_compile(Kernel)                         # cached on disk: nothing to say
+    assert capsys.readouterr().err == ""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 from pathlib import Path
 
 try:
@@ -50,3 +51,24 @@ def jit(fn):
     if _numba is None:
         return fn
     return _numba.njit(cache=True, nogil=True)(fn)
+
+
+_announced: set[str] = set()
+
+
+def announce_compile(kernel) -> None:
+    """Say once on stderr that ``kernel`` is about to be compiled, when no cache of it is on disk.
+
+    Compiling the episode loop takes about half a minute the first time (a fresh clone, or after
+    its sources changed); a user waiting that long is told why, once.
+    """
+    name = getattr(kernel, "__name__", "")
+    if not JIT or name in _announced:
+        return
+    _announced.add(name)
+    if getattr(kernel, "signatures", None):               # compiled already in this process
+        return
+    source = Path(kernel.py_func.__code__.co_filename)
+    if not any((source.parent / "__pycache__").glob(f"{source.stem}.{name}-*.nbi")):
+        print(f"formation_env: compiling the reference's kernels ({source.stem}.{name}) once, about 30 s; "
+              "numba caches them for later runs", file=sys.stderr)

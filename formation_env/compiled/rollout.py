@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import jit
+from .jit import announce_compile, jit
 from .reference import policy_row
 
 
@@ -46,6 +46,7 @@ def run(plan, core, steps: int, safety_radius: np.ndarray, rec: dict) -> dict:
     leader_mode = plan.mode == "leader"
     side = np.zeros((steps, B, 1 if leader_mode else N, K if leader_mode else rec["tasks"].shape[3]))
     offset = np.zeros((steps, B, 2, m))
+    announce_compile(_episodes)
     _episodes(core.p.copy(), core.v.copy(), p_tab, v_tab, a_tab, obs_p, core.obs_velocity, present,
               np.ascontiguousarray(safety_radius, dtype=float), np.ascontiguousarray(plan.gain, dtype=float), t,
               float(sc.dt), fs, ints.astype(np.int64), edges.incident.astype(np.int64), edges.lam,

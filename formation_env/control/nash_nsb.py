@@ -377,8 +377,10 @@ class NashNSBBCPolicy(Policy):
 
     def _act_compiled(self, arr, gain, fs, ints, I, J) -> PolicyStep:
         """``_act`` by the compiled kernel: the same law and memory, every row in one call."""
+        from ..compiled.jit import announce_compile
         from ..compiled.reference import policy_rows
 
+        announce_compile(policy_rows)
         s = self.layout.unpack(arr)
         mem = self._memory(s["t"])
         B, N, m, K = arr.shape[0], self.layout.n, self.layout.m, self.layout.k
