@@ -122,7 +122,8 @@ def simulate_batch(scenario, policy, seeds: Sequence[int | None], *,
     -------
     list of SimulationResult
         One per seed, in order. ``policy_seconds_per_step`` of a shared policy is its median
-        call time divided by the number of rows.
+        call time divided by the number of rows; of a compiled episode, the kernel's whole time
+        (policy, costs and dynamics) divided by steps and rows.
     """
     if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__len__"):
         raise InvalidArgumentError(f"seeds must be a sequence of seeds (one per episode), got {seeds!r}")
