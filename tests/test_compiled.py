@@ -212,11 +212,9 @@ def test_a_command_beyond_the_bound_is_refused_as_by_the_array_loop():
 
 
 def test_without_numba_the_array_loop_runs_and_says_so(monkeypatch):
-    from formation_env.envs import simulate as sim_module
-
     sc = fe.get_scenario("Formation-StaticObstacle-v0")
     monkeypatch.setattr(jit, "UNAVAILABLE", "numba is not installed (test)")
-    monkeypatch.setattr(sim_module, "_warned_missing", False)
+    monkeypatch.setattr(jit, "_warned_missing", False)
     with pytest.warns(RuntimeWarning, match="numba is not installed"):
         fe.simulate(sc, fe.NashNSBBCPolicy(sc))
     with warnings.catch_warnings():

@@ -5,7 +5,10 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
+import warnings
 from pathlib import Path
+
+from ..errors import InvalidArgumentError
 
 try:
     import numba as _numba
@@ -44,6 +47,29 @@ def _drop_stale_cache(here: Path = Path(__file__).parent) -> None:
 
 if _numba is not None:
     _drop_stale_cache()
+
+
+_warned_missing = False
+
+
+def wanted(compiled: bool | None, *, warn: bool) -> bool:
+    """Whether a caller asked ``compiled`` (True, False or None: where possible) runs a kernel.
+
+    True insists: refused without numba, run as plain Python under ``NUMBA_DISABLE_JIT``. None
+    takes the kernel where numba compiles it; without numba it says so once (``warn``) and
+    declines. The caller has checked that a kernel exists for its law.
+    """
+    global _warned_missing
+    if compiled is False:
+        return False
+    if UNAVAILABLE is not None:
+        if compiled:
+            raise InvalidArgumentError(f"compiled=True: {UNAVAILABLE}")
+        if warn and not _warned_missing:
+            warnings.warn(UNAVAILABLE, RuntimeWarning, stacklevel=4)
+            _warned_missing = True
+        return False
+    return bool(compiled) or JIT          # NUMBA_DISABLE_JIT: the kernels would run as slow Python
 
 
 def jit(fn):

@@ -35,16 +35,11 @@ def run(plan, core, steps: int, safety_radius: np.ndarray, rec: dict) -> dict:
     B, N, m, K = core.B, core.N, core.m, core.K
     p_tab, v_tab, a_tab = core._desired_table()
     t = np.arange(steps + 1) * sc.dt                         # the core's steps * dt
-    obs_p = np.empty((B, steps + 1, K, m))
-    present = np.empty((B, steps + 1, K), bool)
-    for b in range(B):                                       # the core's obstacle arithmetic, row by row
-        obs_p[b] = core.obs_center[b] + core.obs_velocity[b] * t[:, None, None]
-        present[b] = t[:, None] >= core.obs_appear[b]
+    obs_p, present = core.obstacle_table(steps)
     edges = core._edges
     fs, ints = plan.settings(sc)
     I, J = np.triu_indices(N, 1)
-    leader_mode = plan.mode == "leader"
-    side = np.zeros((steps, B, 1 if leader_mode else N, K if leader_mode else rec["tasks"].shape[3]))
+    side = np.zeros((steps, B, 1 if plan.mode == "leader" else N, plan.task_count(N, K)))
     offset = np.zeros((steps, B, 2, m))
     announce_compile(_episodes)
     _episodes(core.p.copy(), core.v.copy(), p_tab, v_tab, a_tab, obs_p, core.obs_velocity, present,
@@ -86,7 +81,7 @@ def _episodes(p0, v0, p_tab, v_tab, a_tab, obs_p, obs_v, present, d, gain, t, dt
                 h = t[k] - t[k - 1]
                 for c in range(m):
                     dp[c], dv[c] = dp[c] + h * dv[c] + (0.5 * h * h) * da[c], dv[c] + h * da[c]
-            side, da = policy_row(p, v, p_tab[k], v_tab[k], a_tab[k], obs_p[b, k], obs_v[b], present[b, k], d[b],
+            side, da = policy_row(p, v, pd, vd, a_tab[k], obs_p[b, k], obs_v[b], present[b, k], d[b],
                                   side, dp, dv, gain, fs, ints, I, J, u, un_h[k, b], act_h[k, b], sat_h[k, b],
                                   task_h[k, b])
             if mode >= 2:

@@ -286,7 +286,7 @@ class NashNSBBCPolicy(Policy):
         return new
 
     def _kernel_settings(self):
-        """The compiled step's settings ``(gain, fs, ints, I, J)``, or False for the array code."""
+        """The compiled step's settings ``(tasks, gain, fs, ints, I, J)``, or False for the array code."""
         if self._kernel is None:
             self._kernel = self._resolve_kernel()
         return self._kernel
@@ -303,15 +303,15 @@ class NashNSBBCPolicy(Policy):
                     "plane, or no avoidance); pass compiled=None or False")
             return False
         from ..compiled import jit
+        from ..compiled.reference import policy_rows
 
-        if jit.UNAVAILABLE is not None or not jit.JIT:
-            if self.compiled and jit.UNAVAILABLE is not None:
-                raise InvalidArgumentError(f"compiled=True: {jit.UNAVAILABLE}")
-            if not self.compiled:       # no numba: the array code; NUMBA_DISABLE_JIT: not slow Python by default
-                return False
+        if not jit.wanted(self.compiled, warn=False):      # simulate warns where numba is missing
+            return False
+        jit.announce_compile(policy_rows)
         fs, ints = plan.settings(self.scenario)
         I, J = np.triu_indices(self.layout.n, 1)
-        return np.ascontiguousarray(plan.gain, dtype=float), fs, ints, I.astype(np.int64), J.astype(np.int64)
+        return (plan.task_count(self.layout.n, self.layout.k), np.ascontiguousarray(plan.gain, dtype=float), fs,
+                ints, I.astype(np.int64), J.astype(np.int64))
 
     def _act(self, arr: np.ndarray) -> PolicyStep:
         kernel = self._kernel_settings()
@@ -372,15 +372,10 @@ class NashNSBBCPolicy(Policy):
         self._mem = mem
         return PolicyStep(u=u, u_nominal=u_nash, safety_active=nsb_active, saturated=saturated,
                           task_active=tasks)
-
-
-
-    def _act_compiled(self, arr, gain, fs, ints, I, J) -> PolicyStep:
+    def _act_compiled(self, arr, T, gain, fs, ints, I, J) -> PolicyStep:
         """``_act`` by the compiled kernel: the same law and memory, every row in one call."""
-        from ..compiled.jit import announce_compile
         from ..compiled.reference import policy_rows
 
-        announce_compile(policy_rows)
         s = self.layout.unpack(arr)
         mem = self._memory(s["t"])
         B, N, m, K = arr.shape[0], self.layout.n, self.layout.m, self.layout.k
@@ -388,7 +383,6 @@ class NashNSBBCPolicy(Policy):
         d = np.zeros((B, K)) if d is None else np.ascontiguousarray(d, dtype=float)
         leader = self.avoid == "leader"
         side_in = np.ascontiguousarray(mem["ref_side_in"] if leader else mem["side_in"])
-        T = K if leader else (side_in.shape[2] if self.avoid == "all" else 0)
         u, u_nash = np.empty((B, N, m)), np.empty((B, N, m))
         act, sat, tasks = np.zeros((B, N), bool), np.zeros((B, N), bool), np.zeros((B, N, T), bool)
         side_out, da = np.empty_like(side_in), np.empty((B, m))

@@ -89,6 +89,15 @@ class RolloutPlan:
     gain: np.ndarray
     params: object = None
 
+    def task_count(self, n: int, k: int) -> int:
+        """Tasks per vehicle the law reports for ``n`` vehicles and ``k`` obstacle slots (the zero
+        floor has none and is recorded as one task per vehicle, as :func:`~formation_env.simulate` does)."""
+        if self.mode == "zero":
+            return 1
+        if self.mode == "all":
+            return k + (n if self.params.vehicle_safety_distance is not None else 0)
+        return k if self.mode == "leader" else 0
+
     def settings(self, scenario) -> tuple[np.ndarray, np.ndarray]:
         """The kernels' settings: ``fs`` (11,) float and ``ints`` (8,) int64, in this order.
 

@@ -8,7 +8,6 @@ recorded player costs are the negated sum of the environments' rewards.
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -18,6 +17,7 @@ from .._validate import fits_in_memory, seed_value
 from ..control.policy import OldSignalNames, PolicyStep, as_policy
 from ..errors import InvalidArgumentError
 from ..scenarios.registry import resolve_scenario
+from ..sim.core import ACTION_SLACK
 from ..sim.metrics import compute_metrics
 from ..sim.scenario import Scenario
 from .episode import Episodes
@@ -179,7 +179,7 @@ def simulate_batch(scenario, policy, seeds: Sequence[int | None], *,
         obs_p[k], present[k] = op, pres
 
     if plan is not None:
-        tasks = np.zeros((S, B, N, _task_count(plan, N, K)), bool)
+        tasks = np.zeros((S, B, N, plan.task_count(N, K)), bool)
         _run_compiled(plan, shared, core, S, {"p": p, "v": v, "p_d": p_d, "v_d": v_d, "obs_p": obs_p,
                                               "present": present, "u": u, "u_nom": u_nom, "active": active,
                                               "sat": sat, "tasks": tasks, "costs": costs, "seconds": seconds})
@@ -225,12 +225,8 @@ def simulate_batch(scenario, policy, seeds: Sequence[int | None], *,
     return results
 
 
-_warned_missing = False
-
-
 def _plan(policy, compiled: bool | None):
     """The compiled loop's plan for a shared ``policy``, or None to step the array code."""
-    global _warned_missing
     if compiled is not None and not isinstance(compiled, bool):
         raise InvalidArgumentError(f"compiled must be True, False or None (where possible), got {compiled!r}")
     if compiled is False:
@@ -240,9 +236,9 @@ def _plan(policy, compiled: bool | None):
             raise InvalidArgumentError("compiled=True needs one policy shared by every row; rows with policies "
                                        "of their own step the array code (compiled=None)")
         return None
-    plan = policy.rollout_plan()
     if compiled is None and getattr(policy, "compiled", None) is False:
         return None                              # a policy asked to run its array code
+    plan = policy.rollout_plan()
     if plan is None:
         if compiled:
             raise InvalidArgumentError(f"policy {policy.name!r} offers no compiled plan (its rollout_plan() is "
@@ -251,25 +247,7 @@ def _plan(policy, compiled: bool | None):
         return None
     from ..compiled import jit
 
-    if jit.UNAVAILABLE is not None:
-        if compiled:
-            raise InvalidArgumentError(f"compiled=True: {jit.UNAVAILABLE}")
-        if not _warned_missing:
-            warnings.warn(jit.UNAVAILABLE, RuntimeWarning, stacklevel=3)
-            _warned_missing = True
-        return None
-    if not jit.JIT and not compiled:           # NUMBA_DISABLE_JIT: the kernels would run as slow Python
-        return None
-    return plan
-
-
-def _task_count(plan, N: int, K: int) -> int:
-    """How many tasks a vehicle of the plan's law reports (as its ``act`` would)."""
-    if plan.mode == "zero":
-        return 1                                         # no tasks: safety_active as one per vehicle
-    if plan.mode == "all":
-        return K + (N if plan.params.vehicle_safety_distance is not None else 0)
-    return K if plan.mode == "leader" else 0
+    return plan if jit.wanted(compiled, warn=True) else None
 
 
 def _run_compiled(plan, policy, core, S: int, rec: dict) -> None:
@@ -282,10 +260,10 @@ def _run_compiled(plan, policy, core, S: int, rec: dict) -> None:
     t0 = time.perf_counter()
     out = rollout.run(plan, core, S, d, rec)
     rec["seconds"][:] = (time.perf_counter() - t0) / (S * B)
-    u, lim = rec["u"], core.scenario.u_max
-    if not np.abs(u).max(initial=0.0) <= lim * (1 + 1e-6):       # as the array loop checks every step
-        k = int(np.flatnonzero(~(np.abs(u) <= lim * (1 + 1e-6)).reshape(S, -1).all(axis=1))[0])
-        core.check_action(u[k], f"the policy's action at step {k}")
+    within = np.abs(rec["u"]) <= core.scenario.u_max * (1 + ACTION_SLACK)
+    if not within.all():                                     # as the array loop checks every step
+        k = int(np.flatnonzero(~within.reshape(S, -1).all(axis=1))[0])
+        core.check_action(rec["u"][k], f"the policy's action at step {k}")
     p_tab, v_tab, _ = core._desired_table()
     rec["p_d"][:], rec["v_d"][:] = p_tab[:S + 1, None], v_tab[:S + 1, None]
     rec["obs_p"][:], rec["present"][:] = np.swapaxes(out["obs_p"], 0, 1), np.swapaxes(out["present"], 0, 1)

@@ -30,6 +30,8 @@ from .state import StateLayout
 #: what a row's scenario may change against the batch's (:meth:`BatchCore.reset`): the parts a
 #: suite seed perturbs (the obstacles, drawn or placed, and the initial noise)
 ROW_FIELDS = frozenset({"obstacles", "random_obstacles", "init_noise"})
+#: relative slack of the action bound ±u_max (:meth:`BatchCore.check_action`): float32 rounding
+ACTION_SLACK = 1e-6
 
 
 class BatchCore:
@@ -159,21 +161,30 @@ class BatchCore:
     def _time_dependent(self) -> tuple:
         """Desired slots, velocities, reference acceleration, obstacle positions and presence now."""
         p_tab, v_tab, a_tab = self._desired_table()
-        arrays = {"center": self.obs_center, "velocity": self.obs_velocity, "appear": self.obs_appear}
         if self.B == 1 and self.steps[0] < len(p_tab):
             # one row (the PettingZoo and Gymnasium envs): slices of tables of the whole episode; the
             # obstacle table holds the same products as at_time(t) below, for every step at once
             k = int(self.steps[0])
             if self._obs_table is None:
-                self._obs_table = obstacle_arrays.at_time(arrays, np.arange(len(p_tab))[:, None] * self.scenario.dt)
-            return (p_tab[k:k + 1], v_tab[k:k + 1], a_tab[k:k + 1], self._obs_table[0][k], self._obs_table[2][k])
+                self._obs_table = self.obstacle_table(len(p_tab) - 1)
+            return (p_tab[k:k + 1], v_tab[k:k + 1], a_tab[k:k + 1], self._obs_table[0][:, k], self._obs_table[1][:, k])
         t = self.t
         if self.steps.max() < len(p_tab):
             p_d, v_d, a_ref = p_tab[self.steps], v_tab[self.steps], a_tab[self.steps]
         else:  # stepped past the episode length (allowed; truncation is the caller's)
             p_d, v_d, a_ref = self.scenario.desired(t)
+        arrays = {"center": self.obs_center, "velocity": self.obs_velocity, "appear": self.obs_appear}
         pos, _, present = obstacle_arrays.at_time(arrays, t)
         return p_d, v_d, a_ref, pos, present
+
+    def obstacle_table(self, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """Every row's obstacle positions (B, steps + 1, K, m) and presence (B, steps + 1, K) at
+        the times ``k dt``, k = 0 .. steps, as the states of those steps hold them."""
+        t = np.arange(steps + 1) * self.scenario.dt
+        arrays = {"center": self.obs_center[:, None], "velocity": self.obs_velocity[:, None],
+                  "appear": self.obs_appear[:, None]}
+        pos, _, present = obstacle_arrays.at_time(arrays, t[None, :])
+        return pos, present
 
     def desired(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Desired slots and velocities (B, N, m), reference acceleration (B, m). Read-only use."""
@@ -218,12 +229,12 @@ class BatchCore:
         if arr.shape != want:
             raise ShapeError(f"{name} must have shape {want}, got {arr.shape}")
         lim = self.scenario.u_max
-        if np.abs(arr).max() <= lim * (1 + 1e-6):  # one test for the usual case (NaN fails it too)
+        if np.abs(arr).max() <= lim * (1 + ACTION_SLACK):  # one test for the usual case (NaN fails it too)
             return arr
         if not np.all(np.isfinite(arr)):
             idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
             raise InvalidArgumentError(f"{name} contains {arr[idx]} at index {idx}; actions must be finite")
-        over = np.abs(arr) > lim * (1 + 1e-6)
+        over = np.abs(arr) > lim * (1 + ACTION_SLACK)
         if over.any():
             idx = tuple(int(i) for i in np.argwhere(over)[0])
             raise InvalidArgumentError(f"{name} has {arr[idx]:.6g} at index {idx}, outside the bound "
