@@ -94,7 +94,14 @@ def test_a_resumed_run_equals_the_uninterrupted_one_bit_for_bit(tmp_path, algo, 
     split = train(_cfg(total_steps=total, **kw), tmp_path / "split", resume=True, progress=False)
     a, b = whole.policy.state_dict(), split.policy.state_dict()
     assert all(th.equal(a[k], b[k]) for k in a)           # the same updates on the same data
-    assert (tmp_path / "whole" / "eval.csv").read_text() == (tmp_path / "split" / "eval.csv").read_text()
+    rows = [_eval_rows(tmp_path / name / "eval.csv") for name in ("whole", "split")]
+    assert [r[:-1] for r in rows[0]] == [r[:-1] for r in rows[1]]      # every score; the wall time differs
+    clock = [float(r[-1]) for r in rows[1][1:]]
+    assert rows[1][0][-1] == "wall_seconds" and clock == sorted(clock) and clock[0] >= 0   # resumed, still on
+
+
+def _eval_rows(path):
+    return [line.split(",") for line in path.read_text().splitlines()]
 
 
 def test_ppo_interrupted_mid_rollout_resumes_bit_for_bit(tmp_path, monkeypatch):

@@ -4,7 +4,9 @@ Modes
 -----
 ``joint``
     One sub-env per copy of the scenario; the action is every vehicle's acceleration,
-    flattened and scaled to ``[-1, 1]`` (times ``u_max``). Reward: the team's summed reward.
+    flattened, in units of ``action_scale`` m/s^2 (the box is ``±u_max / action_scale``; by
+    default the unit is ``u_max`` and the box ``[-1, 1]``; :mod:`train.action_units` says why
+    a smaller unit learns better). Reward: the team's summed reward.
     The observation is, with ``observation="local"`` (default), every vehicle's local
     observation (:mod:`formation_env.envs.observations`) side by side, N times its length: all
     relative quantities, which normalise well; with ``observation="state"``, the global
@@ -18,7 +20,7 @@ Modes
 ``shared``
     Parameter sharing: one sub-env per vehicle of every copy (B N of them), each observing
     its local observation (:mod:`formation_env.envs.observations`), acting with its own
-    acceleration (times ``u_max``) and rewarded with its own reward, as SuperSuit's
+    acceleration (in units of ``action_scale``, as ``joint``) and rewarded with its own reward, as SuperSuit's
     ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` would give, but batched.
 
 ``reward="log_cost"`` trains on ``-log(1 + c / c0)`` of every vehicle's step cost
@@ -47,6 +49,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from formation_env import Episodes, InvalidArgumentError
+from formation_env._validate import positive
 from formation_env.envs.options import make_options
 
 from .features import reference_features
@@ -67,6 +70,9 @@ class FormationSB3VecEnv(VecEnv):
     mode : {"joint", "residual", "shared"}
     residual_scale : float
         m/s^2 per unit of residual action.
+    action_scale : float, optional
+        Joint and shared modes: m/s^2 per unit of action (default ``u_max``: the box is
+        ``[-1, 1]``); the box is ``±u_max / action_scale``.
     seed : int
         Copy r's first episode is seeded ``seed + r``.
     observation : {"local", "state"}
@@ -86,7 +92,8 @@ class FormationSB3VecEnv(VecEnv):
 
     def __init__(self, scenario, num_envs: int = 8, *, mode: str = "joint", residual_scale: float = 2.0,
                  seed: int = 0, reset_seeds=None, observation: str = "local", reward: str = "cost",
-                 desync_starts: bool = False, residual_cost: float = 0.0, **options) -> None:
+                 desync_starts: bool = False, residual_cost: float = 0.0, action_scale: float | None = None,
+                 **options) -> None:
         if mode not in MODES:
             raise InvalidArgumentError(f"mode must be one of {MODES}, got {mode!r}")
         if observation not in OBSERVATIONS or (mode == "shared" and observation != "local"):
@@ -100,13 +107,23 @@ class FormationSB3VecEnv(VecEnv):
             raise InvalidArgumentError(f"reset_seeds must hold {num_envs} seeds, one per copy; got {len(reset_seeds)}")
         if not residual_scale > 0:
             raise InvalidArgumentError(f"residual_scale must be > 0, got {residual_scale!r}")
+        if action_scale is not None:
+            if mode == "residual":
+                raise InvalidArgumentError("action_scale is the unit of joint and shared actions; a residual's "
+                                           "unit is residual_scale")
+            positive("action_scale", action_scale)
         options.setdefault("reference_info", mode == "residual")
         self.mode = mode
         self._ep = Episodes(scenario, num_envs, make_options(options),
                             need_reference=mode == "residual")
         self.scenario = self._ep.scenario
         self.B, self.N, self.m = num_envs, self._ep.core.N, self._ep.core.m
-        self.scale = residual_scale if mode == "residual" else self.scenario.u_max
+        if mode == "residual":
+            self.scale = float(residual_scale)
+        else:
+            self.scale = self.scenario.u_max if action_scale is None else float(action_scale)
+        #: the action box's bound, in action units (1 in residual mode: ±residual_scale m/s^2)
+        self.action_bound = 1.0 if mode == "residual" else self.scenario.u_max / self.scale
         self.render_mode = None
         self.seed_base, self.reset_seeds = int(seed), reset_seeds
         if mode == "shared":
@@ -116,7 +133,7 @@ class FormationSB3VecEnv(VecEnv):
             obs_dim += self.N * self.m if mode == "residual" else 0          # the reference's command
             act_dim, n = self.N * self.m, self.B
         super().__init__(n, spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32),
-                         spaces.Box(-1.0, 1.0, (act_dim,), np.float32))
+                         spaces.Box(-self.action_bound, self.action_bound, (act_dim,), np.float32))
         self._actions: np.ndarray | None = None
         self._started = False
         if desync_starts and reset_seeds is not None:
@@ -236,7 +253,7 @@ class FormationSB3VecEnv(VecEnv):
 
     def reference_actions(self) -> np.ndarray:
         """The reference controller's action for the current observations, in action units
-        (``[-1, 1]``, as the policy outputs them), shaped like a batch of actions.
+        (m/s^2 / ``scale``, as the policy outputs them), shaped like a batch of actions.
         Needs ``reference_info=True``; zeros in residual mode (the reference's own residual)."""
         if self.mode == "residual":
             return np.zeros((self.num_envs,) + self.action_space.shape, np.float32)

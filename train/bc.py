@@ -22,7 +22,7 @@ def collect(env, samples: int, *, progress: bool | None = None) -> tuple[np.ndar
     xs, ys = [], []
     with Progress(samples, "BC: rolling out the reference", enabled=progress) as bar:
         while sum(len(x) for x in xs) < samples:
-            act = np.clip(base.reference_actions(), -1.0, 1.0)
+            act = np.clip(base.reference_actions(), -base.action_bound, base.action_bound)
             xs.append(np.asarray(obs, np.float32))
             ys.append(act)
             obs, *_ = env.step(act)
@@ -39,7 +39,9 @@ def clone(model, obs: np.ndarray, actions: np.ndarray, *, epochs: int = 10, batc
     params = policy.actor.parameters() if sac else policy.parameters()
     opt = th.optim.Adam(params, lr=lr)
     x_all = th.as_tensor(obs, device=policy.device)
-    y_all = th.as_tensor(np.clip(actions, -0.999, 0.999) if sac else actions, device=policy.device)
+    if sac:  # SAC's actor squashes into [-1, 1], which SB3 then stretches onto the action box
+        actions = np.clip(policy.scale_action(actions), -0.999, 0.999).astype(np.float32)
+    y_all = th.as_tensor(actions, device=policy.device)
     losses = []
     policy.set_training_mode(True)
     with Progress(epochs, "BC: fitting the policy", enabled=progress) as bar:

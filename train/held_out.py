@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +45,7 @@ def reference_score(env) -> dict:
 
     def act(_obs):
         u = ref(env.states()) / env.scale
-        return np.clip(u.reshape(env.num_envs, -1), -1.0, 1.0).astype(np.float32)
+        return np.clip(u.reshape(env.num_envs, -1), -env.action_bound, env.action_bound).astype(np.float32)
     return team_episodes(env, act)
 
 
@@ -52,16 +53,28 @@ class HeldOutEval(BaseCallback):
     """Every ``every`` steps: the model (deterministic) on the held-out copies of ``env``.
 
     Logs ``eval/team_return``, ``eval/game_cost`` and ``eval/contact_share`` to TensorBoard
-    and appends them to ``csv_path`` (with the step count), the data of the learning curves.
+    and appends them to ``csv_path`` with the step count and ``wall_seconds``, the data of the
+    learning curves. ``wall_seconds`` is the run's wall time at the row, evaluations included,
+    summed over resumed sessions: a resume continues from its last kept row's time, so the time
+    a killed session spent after that row is not counted.
     """
 
     def __init__(self, env, every: int, csv_path, normalize=None) -> None:
         super().__init__()
         self.env, self.every, self.csv_path, self.normalize = env, int(every), Path(csv_path), normalize
         self._next = 0
+        self._t0, self._offset, self._timed = time.perf_counter(), 0.0, True
 
     def _on_training_start(self) -> None:
         self._next = (self.num_timesteps // self.every + 1) * self.every if self.num_timesteps else 0
+        self._t0 = time.perf_counter()
+        if self.csv_path.exists():                  # a resume: continue the clock of the rows kept
+            with self.csv_path.open(newline="") as fh:
+                rows = list(csv.DictReader(fh))
+            header = self.csv_path.read_text().split("\n", 1)[0].split(",")
+            self._timed = "wall_seconds" in header   # runs before the column: keep their header
+            if self._timed and rows:
+                self._offset = float(rows[-1]["wall_seconds"])
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
@@ -79,11 +92,12 @@ class HeldOutEval(BaseCallback):
         for k, v in score.items():
             self.logger.record(f"eval/{k}", v)
         new = not self.csv_path.exists()
+        extra = {"wall_seconds": round(self._offset + time.perf_counter() - self._t0, 3)} if self._timed else {}
         with self.csv_path.open("a", newline="") as fh:      # one whole row per write, on disk before going on
             w = csv.writer(fh)
             if new:
-                w.writerow(["steps", *score])
-            w.writerow([self.num_timesteps, *score.values()])
+                w.writerow(["steps", *score, *extra])
+            w.writerow([self.num_timesteps, *score.values(), *extra.values()])
             fh.flush()
             os.fsync(fh.fileno())
         return score

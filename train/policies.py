@@ -106,11 +106,12 @@ class TrainedPolicy(Policy):
             if self.meta.get("sees_reference", False):       # runs of earlier releases did not
                 obs = np.concatenate([obs, reference_features(nominal, lim)], axis=1)
         act, _ = self.model.predict(self._normalize(obs), deterministic=True)
-        act = np.clip(np.asarray(act, dtype=float).reshape(B, N, m), -1.0, 1.0)   # the model's action space
+        bound = float(self.model.action_space.high.flat[0])
+        act = np.clip(np.asarray(act, dtype=float).reshape(B, N, m), -bound, bound)   # the model's action space
         if self.mode == "residual":
             u = np.clip(nominal + self.meta["residual_scale"] * act, -lim, lim)
-        else:
-            nominal = u = lim * act
+        else:   # in m/s^2: units of action_scale (runs before it: u_max), at most the actuator bound
+            nominal = u = np.clip(self.meta.get("action_scale", lim) * act, -lim, lim)
         none = np.zeros((B, N), bool)
         return PolicyStep(u=u, u_nominal=nominal, safety_active=none, saturated=np.abs(u).max(axis=-1) >= lim)
 

@@ -36,7 +36,7 @@ from formation_env._validate import flag, integer, positive, text
 from formation_env.errors import ArgumentTypeError, FormationEnvError, InvalidArgumentError
 from formation_env.progress import Progress
 
-from . import bc, objective, resume_state
+from . import action_units, bc, objective, resume_state
 from .adapters import MODES, OBSERVATIONS, REWARDS, FormationSB3VecEnv
 from .files import (
     changed_fields,
@@ -93,6 +93,12 @@ class TrainConfig:
         ``residual_cost · dt · |δ_i|²`` per vehicle (the game's own form of effort, weight 1 by
         default), so that the learner corrects the reference only where that pays.
     residual_scale : float
+        Residual mode: m/s^2 per unit of the residual action.
+    action_scale : {"reference", "u_max"} or float
+        Joint and shared modes: the unit of the action, m/s^2 per unit (:mod:`train.action_units`).
+        ``"reference"`` (default): the 99th percentile of the reference's command components
+        on the training distribution; ``"u_max"``: release 0.1's ``[-1, 1]`` box. The resolved
+        number goes to ``meta.json``.
     normalize : bool
         VecNormalize on observations and rewards.
     bc_samples, bc_epochs : int
@@ -119,6 +125,7 @@ class TrainConfig:
     check_objective: bool = True
     residual_cost: float = 1.0
     residual_scale: float = 2.0
+    action_scale: float | str = "reference"
     normalize: bool = True
     bc_samples: int = 0
     bc_epochs: int = 10
@@ -144,6 +151,10 @@ class TrainConfig:
         if self.collision_penalty is not None:
             positive("collision_penalty", self.collision_penalty, allow_zero=True)
         positive("residual_scale", self.residual_scale)
+        action_units.check_action_scale(self.action_scale)
+        if self.mode == "residual" and self.action_scale != "reference":
+            raise InvalidArgumentError(f"action_scale {self.action_scale!r}: a residual's unit is residual_scale "
+                                       f"(leave action_scale out in residual mode)")
         positive("residual_cost", self.residual_cost, allow_zero=True)
         flag("normalize", self.normalize)
         flag("check_objective", self.check_objective)
@@ -177,8 +188,14 @@ class ProgressBar(BaseCallback):
         self._bar.__exit__(None, None, None)
 
 
+def action_scale(cfg: TrainConfig) -> float | None:
+    """The config's action unit in m/s^2 (None in residual mode, whose unit is ``residual_scale``)."""
+    return None if cfg.mode == "residual" else action_units.resolve(cfg.action_scale, cfg.scenario, cfg.seed)
+
+
 def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, reference_info: bool = False):
     return FormationSB3VecEnv(cfg.scenario, num_envs, mode=cfg.mode, residual_scale=cfg.residual_scale,
+                              action_scale=action_scale(cfg),
                               seed=seed, reset_seeds=reset_seeds, observation=cfg.observation, reward=cfg.reward,
                               collision_penalty=objective.config_penalty(cfg), k_vehicles=cfg.k_vehicles,
                               agent_id=cfg.agent_id, desync_starts=cfg.desync_starts and reset_seeds is None,
@@ -372,7 +389,8 @@ rollout is dropped).
             "reference": getattr(venv.unwrapped.reference, "name", None),
             "reference_avoid": venv.unwrapped.reference_avoid,
             "seed": cfg.seed, "k_vehicles": cfg.k_vehicles, "agent_id": cfg.agent_id,
-            "sees_reference": cfg.mode == "residual", "residual_cost": cfg.residual_cost}
+            "sees_reference": cfg.mode == "residual", "residual_cost": cfg.residual_cost,
+            "action_scale": None if cfg.mode == "residual" else venv.unwrapped.scale}
     write_atomic(out / "meta.json", json.dumps(meta, indent=1) + "\n")
     if (out / "untrained" / "model.zip").exists():   # the same run before its first update
         write_atomic(out / "untrained" / "meta.json", json.dumps({**meta, "steps": 0}, indent=1) + "\n")

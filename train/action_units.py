@@ -1,0 +1,75 @@
+"""What one unit of a learner's action is, in m/s^2.
+
+Release 0.1 stretched a policy's ``[-1, 1]`` onto the actuator bound ``±u_max`` (10 m/s^2),
+while the reference's commands on ``Formation-RandomObstacles-v0`` have a median of 0.013 m/s^2
+and a 99th percentile of 2.3, and on ``Formation-Free-v0`` a 99th percentile of 0.12. A fresh
+Gaussian policy (PPO's ``log_std_init=-2``: σ = 0.135 units) then explores with 1.35 m/s^2,
+more than the reference's 90th percentile, and a constant bias of 0.03 units costs thousands
+in Σ J_i: the optimiser works in the wrong units.
+
+A config's ``action_scale`` sets the unit instead:
+
+``"reference"`` (the default)
+    The :data:`QUANTILE` of the reference controller's command components ``|u_ik|`` over
+    the objective check's episodes (the training distribution: the scenario unperturbed,
+    seeded like the first training copies, :mod:`train.objective`): one unit is a large
+    command of the controller the learner is compared with.
+``"u_max"``
+    Release 0.1's unit: ``±1`` is the actuator bound.
+a number
+    That many m/s^2 per unit.
+
+The action box is ``±u_max / scale``, so every command the actuators can give stays
+reachable (PPO clips its Gaussian samples to the box, as SB3 does); only the unit changes.
+Residual mode keeps its own unit, ``residual_scale``.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+import formation_env as fe
+from formation_env._validate import positive
+
+from .objective import CHECK_EPISODES
+
+#: which quantile of the reference's |u| components is one action unit
+QUANTILE = 0.99
+#: the named choices of ``action_scale``
+NAMED = ("reference", "u_max")
+
+
+@functools.lru_cache(maxsize=32)
+def reference_scale(scenario: str, seed: int = 0, episodes: int = CHECK_EPISODES) -> float:
+    """:data:`QUANTILE` of ``|u_ik|`` of the scenario's reference over episodes seeded ``seed, seed + 1, ...``."""
+    sc = fe.get_scenario(scenario)
+    results = fe.simulate_batch(sc, fe.make_policy(sc.reference_policy, sc), list(range(seed, seed + episodes)))
+    u = np.abs(np.concatenate([r.u.reshape(-1) for r in results]))
+    q = float(np.quantile(u, QUANTILE))
+    if not q > 0:
+        raise fe.InvalidArgumentError(
+            f"action_scale='reference': the reference's commands on {scenario} are 0 at the {QUANTILE} quantile; "
+            f"give action_scale in m/s^2 or 'u_max'")
+    return q
+
+
+def check_action_scale(value) -> None:
+    """Refuse an ``action_scale`` that is neither one of :data:`NAMED` nor a positive number."""
+    if isinstance(value, str):
+        if value not in NAMED:
+            raise fe.InvalidArgumentError(f"action_scale must be one of {list(NAMED)} or a number of m/s^2 > 0, "
+                                          f"got {value!r}")
+        return
+    positive("action_scale", value)
+
+
+def resolve(action_scale, scenario: str, seed: int = 0, episodes: int = CHECK_EPISODES) -> float:
+    """The unit in m/s^2 that ``action_scale`` names for a scenario and training seed."""
+    check_action_scale(action_scale)
+    if action_scale == "reference":
+        return reference_scale(fe.get_scenario(scenario).id, int(seed), int(episodes))
+    if action_scale == "u_max":
+        return float(fe.get_scenario(scenario).u_max)
+    return float(action_scale)
