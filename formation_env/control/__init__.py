@@ -4,12 +4,14 @@
 * :mod:`.registry`: policy names and specs (``make_policy("nash-nsb-all", scenario)``);
 * :mod:`.game`: the finite-horizon open-loop Nash formation game and its gains;
 * :mod:`.nsb`: null-space-based behavioural control of the obstacle task;
-* :mod:`.nash_nsb`: the reference controller, its settings and the thesis's presets.
+* :mod:`.nash_nsb`: the reference controller, its settings and the thesis's presets;
+* :mod:`.cooperative`: the cooperative optimum of the players' summed cost (the price of anarchy).
 
 A new controller is one module here (or in your own package) with a :class:`Policy`
 subclass, registered by name with :func:`register_policy`.
 """
 
+from .cooperative import CooperativeNSBPolicy, cooperative_gain, cooperative_riccati
 from .game import FormationGame, GameSolution
 from .nash_nsb import AVOID_MODES, PRESETS, NashNSBBCPolicy, NashNSBParams, scenario_params
 from .nsb import NSBParams
@@ -24,7 +26,8 @@ from .registry import (
     register_policy,
 )
 
-__all__ = ["AVOID_MODES", "PRESETS", "FormationGame", "FunctionPolicy", "GameSolution", "NSBParams",
+__all__ = ["AVOID_MODES", "PRESETS", "CooperativeNSBPolicy", "FormationGame", "FunctionPolicy", "GameSolution",
+           "NSBParams",
            "NashNSBBCPolicy", "NashNSBParams", "Policy", "PolicyEntry", "PolicyStep", "as_policy",
            "default_policies", "describe_policy", "list_policies", "make_policy", "parse_policy_spec",
-           "register_policy", "scenario_params"]
+           "register_policy", "scenario_params", "cooperative_gain", "cooperative_riccati"]

@@ -485,13 +485,15 @@ class FormationGame:
         """Full receding-horizon gain K, shape (N m, 2 N m): ``u = u_ref - K (z - z_d)``."""
         return np.kron(self.solve().gain_axis, np.eye(self.formation.dim))
 
-    def closed_loop_eigenvalues(self, dt: float | None = None) -> np.ndarray:
+    def closed_loop_eigenvalues(self, dt: float | None = None, *, gain: np.ndarray | None = None) -> np.ndarray:
         """Eigenvalues of ``A - B K`` (``dt=None``) or of the sampled ZOH loop with step dt.
 
-        Each eigenvalue has multiplicity m in the full system (the axes decouple).
+        ``gain``: another per-axis gain (N, 2N) on the same team (default: the Nash gain),
+        e.g. the cooperative optimum's (:mod:`formation_env.control.cooperative`). Each
+        eigenvalue has multiplicity m in the full system (the axes decouple).
         """
         A, B, _, _, _ = self.axis_matrices()
-        K = self.solve().gain_axis
+        K = self.solve().gain_axis if gain is None else gain
         if dt is None:
             return np.linalg.eigvals(A - B.T @ K)
         Phi, Gam = zoh_matrices(positive("dt", dt))
@@ -499,10 +501,11 @@ class FormationGame:
         Ad = np.kron(np.eye(N), Phi) - np.kron(np.eye(N), Gam) @ K
         return np.linalg.eigvals(Ad)
 
-    def stability(self, dt: float) -> dict:
-        """Continuous and sampled stability margins of the receding-horizon loop."""
-        cont = self.closed_loop_eigenvalues()
-        disc = self.closed_loop_eigenvalues(dt)
+    def stability(self, dt: float, *, gain: np.ndarray | None = None) -> dict:
+        """Continuous and sampled stability margins of the receding-horizon loop (``gain``: as
+        :meth:`closed_loop_eigenvalues`)."""
+        cont = self.closed_loop_eigenvalues(gain=gain)
+        disc = self.closed_loop_eigenvalues(dt, gain=gain)
         return {
             "max_real_part": float(cont.real.max()),
             "continuous_stable": bool(cont.real.max() < 0),
@@ -510,19 +513,20 @@ class FormationGame:
             "sampled_stable": bool(np.abs(disc).max() < 1),
         }
 
-    def largest_stable_dt(self, dt_max: float, *, iterations: int = 50) -> float:
+    def largest_stable_dt(self, dt_max: float, *, iterations: int = 50, gain: np.ndarray | None = None) -> float:
         """The largest sample time in (0, dt_max] below which the sampled loop is stable (bisection).
 
-        0.0 if the continuous loop itself is unstable.
+        0.0 if the continuous loop itself is unstable. ``gain``: as :meth:`closed_loop_eigenvalues`.
         """
-        if not self.stability(dt_max)["continuous_stable"]:
+        st = self.stability(dt_max, gain=gain)
+        if not st["continuous_stable"]:
             return 0.0
-        if self.stability(dt_max)["sampled_stable"]:
+        if st["sampled_stable"]:
             return float(dt_max)
         lo, hi = 0.0, float(dt_max)
         for _ in range(iterations):
             mid = 0.5 * (lo + hi)
-            if np.abs(self.closed_loop_eigenvalues(mid)).max() < 1:
+            if np.abs(self.closed_loop_eigenvalues(mid, gain=gain)).max() < 1:
                 lo = mid
             else:
                 hi = mid

@@ -202,19 +202,25 @@ class NashNSBBCPolicy(Policy):
         self.game = FormationGame(f, self.params.horizon, leader_weight=scenario.leader_weight,
                                   leader_terminal_weight=scenario.leader_terminal_weight,
                                   control_weight=scenario.control_weight)
-        sol = self.game.solve()
-        self._K2 = sol.gain_axis                             # (N, 2N), per axis
+        self._K2 = self._nominal_gain()                      # (N, 2N), per axis
         if not self.params.allow_unstable:
             self._check_sampling(scenario.dt)
         self._mem: dict | None = None
 
+    #: what the nominal law is (named in errors); a subclass with another gain names its own
+    law_name = "Nash"
+
+    def _nominal_gain(self) -> np.ndarray:
+        """The per-axis gain (N, 2N) of the nominal command ``u_ref - K e``: the game's Nash gain."""
+        return self.game.solve().gain_axis
+
     def _check_sampling(self, dt: float) -> None:
-        st = self.game.stability(dt)
+        st = self.game.stability(dt, gain=self._K2)
         if not st["sampled_stable"]:
-            best = self.game.largest_stable_dt(dt)
+            best = self.game.largest_stable_dt(dt, gain=self._K2)
             loop = "stable" if st["continuous_stable"] else "unstable"
             raise UnstableSamplingError(
-                f"the Nash formation loop sampled at dt = {dt:g} s is unstable (spectral radius "
+                f"the {self.law_name} formation loop sampled at dt = {dt:g} s is unstable (spectral radius "
                 f"{st['spectral_radius']:.3g} >= 1; continuous loop {loop})"
                 + (f"; it is stable for dt below {best:.4g} s" if best > 0 else "")
                 + ". Lower dt, change the weights, or pass NashNSBParams(allow_unstable=True) to study it.")
@@ -238,7 +244,7 @@ class NashNSBBCPolicy(Policy):
     @property
     def gain(self) -> np.ndarray:
         """K, shape (N m, 2 N m): ``u = u_ref - K (z - z_d)``, z = [p_0, v_0, p_1, ...]."""
-        return self.game.gain()
+        return np.kron(self._K2, np.eye(self.layout.m))
 
     def reset(self) -> None:
         """Forget the memory of every batch row."""

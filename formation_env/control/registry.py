@@ -20,7 +20,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 
-from .._validate import seed_value
+from .._validate import flag, seed_value
 from ..errors import ArgumentTypeError, InvalidArgumentError, UnknownPolicyError, did_you_mean
 from ..scenarios.registry import resolve_scenario
 from .policy import Policy
@@ -34,6 +34,8 @@ class PolicyEntry:
 
     ``factory(scenario, seed)`` builds the policy, or ``factory(scenario, seed, argument)``
     when ``takes_argument``; ``describe(argument)``, if given, says what such a spec is.
+    ``in_default_suite``: whether :func:`default_policies` (the suite run with no
+    ``--policies``) includes it (an argument-taking name never is).
     """
 
     name: str
@@ -41,6 +43,7 @@ class PolicyEntry:
     description: str = ""
     takes_argument: bool = False
     describe: Callable[[str], str] | None = None
+    in_default_suite: bool = True
 
 
 _POLICIES: dict[str, PolicyEntry] = {}
@@ -48,7 +51,7 @@ _entry_points_loaded = False
 
 
 def register_policy(name: str, factory: Callable, description: str = "", *, takes_argument: bool = False,
-                    describe: Callable[[str], str] | None = None) -> PolicyEntry:
+                    describe: Callable[[str], str] | None = None, in_default_suite: bool = True) -> PolicyEntry:
     """Register ``factory`` under ``name`` (see :class:`PolicyEntry`); returns the entry.
 
     Raises
@@ -62,7 +65,9 @@ def register_policy(name: str, factory: Callable, description: str = "", *, take
         raise ArgumentTypeError(f"factory must be callable, got {type(factory).__name__}")
     if name in _POLICIES:
         raise InvalidArgumentError(f"policy {name!r} is already registered")
-    entry = _POLICIES[name] = PolicyEntry(name, factory, description, bool(takes_argument), describe)
+    flag("in_default_suite", in_default_suite)
+    entry = _POLICIES[name] = PolicyEntry(name, factory, description, bool(takes_argument), describe,
+                                          in_default_suite and not takes_argument)
     return entry
 
 
@@ -82,8 +87,9 @@ def list_policies() -> list[str]:
 
 
 def default_policies() -> list[str]:
-    """The names that need no argument: the default set of the evaluation suite."""
-    return [n for n in list_policies() if not _POLICIES[n].takes_argument]
+    """The default set of the evaluation suite: the names that need no argument, but those
+    registered with ``in_default_suite=False``."""
+    return [n for n in list_policies() if _POLICIES[n].in_default_suite]
 
 
 def parse_policy_spec(spec: str) -> tuple[str, str, str | None]:
