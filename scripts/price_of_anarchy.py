@@ -85,6 +85,20 @@ def players(rows: list[dict], scenario: str) -> str:
     return "\n".join(out)
 
 
+def open_loop_line(scenario: str = "Formation-Free-v0") -> str:
+    """The one-shot game's worst-case price of anarchy for a scenario's team (no receding horizon)."""
+    from formation_env.control.cooperative import open_loop_price_of_anarchy
+
+    sc = fe.get_scenario(scenario)
+    horizon = fe.NASH_NSB_PRESETS[sc.reference_policy].horizon
+    game = fe.FormationGame(sc.formation, horizon, leader_weight=sc.leader_weight,
+                            leader_terminal_weight=sc.leader_terminal_weight, control_weight=sc.control_weight)
+    worst, _ = open_loop_price_of_anarchy(game)
+    return (f"One game, open loop over its {horizon:g} s horizon, on the thesis's team (`{sc.formation.name}`): "
+            f"the worst ratio over every initial error is {worst:.4f} "
+            f"(`formation_env.control.cooperative.open_loop_price_of_anarchy`).")
+
+
 def figure(ratios: dict, path: Path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -123,7 +137,8 @@ def main() -> int:
     head = (f"{len(ratios)} scenarios × {args.seeds} perturbed seeds (the suite's `Perturbation`), both laws on "
             f"the same seeds (`scripts/price_of_anarchy.py --seeds {args.seeds}`).\n\n")
     who = players(rows, "Formation-RandomObstacles-v0")
-    body = head + text + "\n\nPer player on Formation-RandomObstacles-v0:\n\n" + who + "\n"
+    body = (head + text + "\n\nPer player on Formation-RandomObstacles-v0:\n\n" + who + "\n\n"
+            + open_loop_line() + "\n")
     (Path(args.out) / "price_of_anarchy.md").write_text(body)
     print(body)
     return 0

@@ -167,3 +167,20 @@ def test_the_price_of_anarchy_table_pairs_the_seeds_of_each_scenario(tmp_path):
     np.testing.assert_allclose(ratios[sid], [1.2, 0.9])
     assert f"| {sid} | `nash-nsb-all` | 2 | 10.5 | 10 | 1.050 | 1.050 (0.900 – 1.200) | 50% / 100% |" in text
     assert mod.figure(ratios, tmp_path / "poa.png").stat().st_size > 5_000
+
+
+@pytest.mark.parametrize("formation", [fe.line(4), fe.get_scenario("Formation-Free-v0").formation])
+def test_the_nash_summed_cost_form_and_the_open_loop_price_of_anarchy(formation):
+    from formation_env.control.cooperative import nash_summed_cost, open_loop_price_of_anarchy
+
+    game = _game(formation, T=3.0)
+    X0, P0 = nash_summed_cost(game), cooperative_riccati(game)
+    rng = np.random.default_rng(2)
+    for _ in range(3):                                     # the form against the play's cost, by quadrature
+        e0 = rng.normal(size=X0.shape[0])
+        assert e0 @ X0 @ e0 == pytest.approx(_nash_costs(game, e0).sum(), rel=1e-6)
+    worst, e_star = open_loop_price_of_anarchy(game)
+    assert worst >= 1.0
+    assert _nash_costs(game, e_star).sum() / _planner_cost(game, e_star) == pytest.approx(worst, rel=1e-6)
+    ratios = [(e @ X0 @ e) / (e @ P0 @ e) for e in rng.normal(size=(200, X0.shape[0]))]
+    assert max(ratios) <= worst * (1 + 1e-9)             # no initial error is worse

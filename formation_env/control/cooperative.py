@@ -75,6 +75,42 @@ def _cooperative_cached(key) -> np.ndarray:
     return P0
 
 
+def nash_summed_cost(game: FormationGame) -> np.ndarray:
+    r"""``X(0)`` per axis, (2N, 2N): the Nash equilibrium's summed cost over the horizon is ``e0^T X(0) e0``.
+
+    Along the open-loop equilibrium ``u_i = -R_ii^{-1} B_i^T H_i(t) e`` (the game's own
+    synthesis), the state obeys ``e' = A_cl(t) e`` with ``A_cl = A - Σ_j S_j H_j``, so
+    ``Σ_i J_i`` is a quadratic form in e0, ``X(0)``, from the Lyapunov equation
+    ``-X' = A_cl^T X + X A_cl + Σ_i (G_i + H_i^T S_i H_i)``, ``X(T) = Σ_i H_if``, integrated
+    backwards with the coupled Riccati equations.
+    """
+    A, _, S, G, Hf = game.axis_matrices()
+    N, n, _ = S.shape
+    G_sum = G.sum(axis=0)
+
+    def rhs(Y):
+        H, X = Y[:N], Y[N]
+        closed = A - np.einsum("jab,jbc->ac", S, H)
+        dX = -(closed.T @ X + X @ closed + G_sum + np.einsum("iba,ibc,icd->ad", H, S, H))
+        return np.concatenate([riccati_rhs_dense(H, A, S, G), dX[None]])
+    Y = integrate_riccati(rhs, np.concatenate([Hf, Hf.sum(axis=0)[None]]), game.horizon,
+                          max_evals=10 * EXPLICIT_EVALS, steady_tol=0.0).H0
+    return 0.5 * (Y[N] + Y[N].T)
+
+
+def open_loop_price_of_anarchy(game: FormationGame) -> tuple[float, np.ndarray]:
+    """The worst ratio ``Σ J_i(Nash) / Σ J_i(cooperative)`` over initial errors, for one game
+    over its horizon (no receding), and the per-axis error e0 that attains it.
+
+    The largest generalised eigenvalue of ``(X(0), P(0))`` (:func:`nash_summed_cost`,
+    :func:`cooperative_riccati`): the one-shot game's price of anarchy, every e0 counted.
+    """
+    import scipy.linalg
+
+    values, vectors = scipy.linalg.eigh(nash_summed_cost(game), cooperative_riccati(game))
+    return float(values[-1]), vectors[:, -1] / np.linalg.norm(vectors[:, -1])
+
+
 class CooperativeNSBPolicy(NashNSBBCPolicy):
     """The cooperative LQ optimum of Σ J_i as the nominal law, with the reference's obstacle layer.
 
