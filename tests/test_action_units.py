@@ -116,3 +116,59 @@ def test_behaviour_cloning_of_sac_fits_the_reference_in_a_scaled_box():
     clone(model, obs, act, epochs=30, progress=False)
     after = np.mean((model.predict(obs, deterministic=True)[0] - act) ** 2)
     assert after < 0.2 * before
+
+
+def _free_env(n, **kw):
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    base = FormationSB3VecEnv("Formation-Free-v0", n, mode="shared", action_scale=0.12, reference_info=True, seed=0,
+                              collision_penalty=0.0, **kw)
+    return VecNormalize(VecMonitor(base)), base
+
+
+def test_demonstrations_are_normalised_with_the_frozen_statistics_and_carry_whole_returns():
+    from train.bc import demonstrate
+
+    env, _ = _free_env(2)
+    demos = demonstrate(env, 2 * 450, gamma=0.9)
+    # the same reference episodes in a twin env without normalisation: the raw observations and rewards
+    twin = FormationSB3VecEnv("Formation-Free-v0", 2, mode="shared", action_scale=0.12, reference_info=True,
+                              seed=0, collision_penalty=0.0)
+    twin.reset()
+    raw, rew, done = [], [], []
+    for _ in range(45):
+        obs = twin.local_observations().reshape(twin.num_envs, -1)
+        raw.append(obs)
+        _, r, d, _ = twin.step(twin.reference_actions())
+        rew.append(r)
+        done.append(d)
+    raw = np.concatenate(raw)
+    np.testing.assert_allclose(demos.obs[:len(raw)], env.normalize_obs(raw), rtol=1e-5, atol=1e-5)
+    first = (raw[:twin.num_envs] - env.obs_rms.mean) / np.sqrt(env.obs_rms.var + env.epsilon)
+    np.testing.assert_allclose(demos.obs[:twin.num_envs], np.clip(first, -10, 10), rtol=1e-5, atol=1e-5)
+    # a whole return-to-go, summed forward from the raw rewards, scaled as VecNormalize scales them
+    rew, done = np.array(rew), np.array(done)
+    scale = 1.0 / np.sqrt(env.ret_rms.var + env.epsilon)
+    assert not done.any() and demos.complete[0]          # no episode ends: whole because 0.9**45 < 0.01
+    want = sum(0.9 ** t * rew[t, 0] * scale for t in range(len(rew)))
+    assert demos.returns[0] == pytest.approx(want, rel=1e-4)
+    assert not demos.complete[-1]                          # the last step's return is cut by the collection
+
+
+def test_the_critic_warms_to_the_references_returns_and_cloning_reaches_the_reference():
+    from stable_baselines3 import PPO
+
+    from train.bc import clone, demonstrate, warm_critic
+    from train.held_out import reference_score, team_episodes
+
+    env, _ = _free_env(4)
+    demos = demonstrate(env, 4 * 10 * 500, gamma=0.99)
+    model = PPO("MlpPolicy", env, seed=0, device="cpu", policy_kwargs={"net_arch": [64, 64], "log_std_init": -3.5})
+    clone(model, demos.obs, demos.actions, epochs=15, batch_size=512)
+    losses = warm_critic(model, demos, epochs=10, batch_size=512)
+    assert losses[-1] < 0.2 * losses[0]
+    held = FormationSB3VecEnv("Formation-Free-v0", 4, mode="shared", action_scale=0.12, collision_penalty=0.0,
+                              reset_seeds=[10_000, 10_001, 10_002, 10_003])
+    cloned = team_episodes(held, lambda o: model.predict(env.normalize_obs(o), deterministic=True)[0])
+    ref = reference_score(held)
+    assert cloned["game_cost"] < 1.2 * ref["game_cost"]    # the observation and the unit suffice for Nash

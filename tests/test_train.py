@@ -45,8 +45,9 @@ def test_every_training_mode_runs_and_its_model_goes_through_the_suite(tmp_path,
         assert (run / name).exists(), name
     assert list((run / "tb").iterdir())                                   # TensorBoard logs
     if bc:
-        losses = json.loads((run / "bc.json").read_text())["epoch_losses"]
-        assert losses[-1] < losses[0]
+        record = json.loads((run / "bc.json").read_text())
+        assert record["epoch_losses"][-1] < record["epoch_losses"][0]
+        assert record["critic_samples"] == 0 and "critic_losses" not in record   # 512 samples: no whole return
     factory, desc = trained_policy_factory(run / "model.zip")
     assert mode in desc
     rows = evaluate({"trained": factory}, ["Formation-MovingObstacle-v0"], [10_000], tmp_path / "suite",

@@ -2,32 +2,142 @@
 
 The reference controller's action for every observation is in the infos of the core
 (``reference_info=True``); :func:`collect` rolls the reference out through the training env
-(so VecNormalize's statistics warm up on the states it visits) and :func:`clone` fits the
-policy to it: PPO's Gaussian by maximum likelihood, SAC's actor by least squares on its
-deterministic (squashed) action.
+(so VecNormalize's statistics warm up on the states it visits, then are frozen for the
+samples) and :func:`clone` fits the policy to it: PPO's Gaussian by maximum likelihood, SAC's
+actor by least squares on its deterministic (squashed) action. :func:`warm_critic` then fits
+PPO's value network to the reference's returns, so that the first update does not start from
+a critic that knows nothing.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch as th
 
+from formation_env.errors import InvalidArgumentError
 from formation_env.progress import Progress
 
 
-def collect(env, samples: int, *, progress: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """``samples`` (observation, reference action) pairs from the reference driving ``env``."""
+@dataclass(frozen=True)
+class Demonstrations:
+    """The reference driving the training env: what behaviour cloning and the critic's warm-up fit.
+
+    ``obs`` (S, dim) as the policy sees them (normalised with the frozen statistics),
+    ``actions`` (S, act_dim) in action units, ``returns`` (S,) the discounted returns-to-go of
+    the training reward as the algorithm sees it (VecNormalize-scaled with the frozen statistics),
+    and ``complete`` (S,) where that return is whole: its episode ended inside the collection, or
+    the steps left weigh less than :data:`TAIL` (``gamma**left < TAIL``). An episode's end is
+    taken as its end (no bootstrap at truncation): the reference's cost after it is not counted.
+    """
+
+    obs: np.ndarray
+    actions: np.ndarray
+    returns: np.ndarray
+    complete: np.ndarray
+
+
+#: a return-to-go is whole when the steps after the collection weigh less than this
+TAIL = 0.01
+
+
+def demonstrate(env, samples: int, *, gamma: float = 0.99, progress: bool | None = None) -> Demonstrations:
+    """``samples`` steps of the reference driving ``env`` (see :class:`Demonstrations`).
+
+    Under ``VecNormalize`` the statistics move while the reference drives (they warm up on
+    its states); observations and rewards are kept raw and normalised at the end with the
+    final, frozen statistics, the ones the policy then starts reinforcement learning with, so
+    every sample is seen as the cloned policy will see it.
+    """
     base = env.unwrapped              # the FormationSB3VecEnv under any SB3 wrappers
+    norm = _normalizer(env)
     obs = env.reset()
-    xs, ys = [], []
+    xs, ys, rs, ds = [], [], [], []
     with Progress(samples, "BC: rolling out the reference", enabled=progress) as bar:
         while sum(len(x) for x in xs) < samples:
             act = np.clip(base.reference_actions(), -base.action_bound, base.action_bound)
-            xs.append(np.asarray(obs, np.float32))
+            xs.append(np.array(norm.get_original_obs() if norm is not None else obs, np.float32))
             ys.append(act)
-            obs, *_ = env.step(act)
+            obs, rew, done, _ = env.step(act)
+            rs.append(np.array(norm.get_original_reward() if norm is not None else rew, np.float64))
+            ds.append(np.asarray(done, bool))
             bar.update(len(act))
-    return np.concatenate(xs)[:samples], np.concatenate(ys)[:samples]
+    rew, done = np.array(rs), np.array(ds)                     # (steps, n), time-major
+    if norm is not None:
+        rew = np.asarray(norm.normalize_reward(rew), np.float64)
+    ret, ended = np.zeros_like(rew), np.zeros_like(done)
+    g, seen = np.zeros(rew.shape[1]), np.zeros(rew.shape[1], bool)
+    for t in range(len(rew) - 1, -1, -1):
+        g = rew[t] + gamma * np.where(done[t], 0.0, g)
+        seen |= done[t]
+        ret[t], ended[t] = g, seen
+    left = len(rew) - np.arange(len(rew))[:, None]
+    complete = ended | (gamma ** left < TAIL)
+    x = np.concatenate(xs)
+    if norm is not None:
+        x = np.asarray(norm.normalize_obs(x), np.float32)
+    keep = slice(0, samples)
+    return Demonstrations(x[keep], np.concatenate(ys)[keep], ret.reshape(-1)[keep].astype(np.float32),
+                          complete.reshape(-1)[keep])
+
+
+def collect(env, samples: int, *, progress: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``samples`` (observation, reference action) pairs from the reference driving ``env``
+    (:func:`demonstrate`'s observations and actions)."""
+    demos = demonstrate(env, samples, progress=progress)
+    return demos.obs, demos.actions
+
+
+def warm_critic(model, demos: Demonstrations, *, epochs: int = 10, batch_size: int = 256, lr: float = 1e-3,
+                seed: int = 0, progress: bool | None = None) -> list[float]:
+    """Fit a PPO model's value network to the reference's returns-to-go (the whole ones);
+    returns the mean squared error of every epoch.
+
+    A cloned actor with an untrained critic gets advantages that are noise at the first
+    update, which can undo the cloning; warmed, the critic starts near the value of the
+    policy it starts from.
+    """
+    policy = model.policy
+    if not hasattr(policy, "predict_values"):
+        raise InvalidArgumentError(f"warm_critic needs an actor-critic policy (PPO), got {type(policy).__name__}")
+    idx_ok = np.flatnonzero(demos.complete)
+    if idx_ok.size == 0:
+        raise InvalidArgumentError("no whole return in the demonstrations: collect more samples per copy "
+                                   f"(a return is whole once the steps left weigh < {TAIL})")
+    gen = np.random.default_rng(seed)
+    params = list(policy.mlp_extractor.value_net.parameters()) + list(policy.value_net.parameters())
+    opt = th.optim.Adam(params, lr=lr)
+    x_all = th.as_tensor(demos.obs[idx_ok], device=policy.device)
+    y_all = th.as_tensor(demos.returns[idx_ok], device=policy.device)
+    losses = []
+    policy.set_training_mode(True)
+    with Progress(epochs, "BC: warming the critic", enabled=progress) as bar:
+        for _ in range(epochs):
+            order = gen.permutation(len(idx_ok))
+            total = 0.0
+            for start in range(0, len(order), batch_size):
+                idx = th.as_tensor(order[start:start + batch_size], device=policy.device)
+                loss = th.mean((policy.predict_values(x_all[idx]).flatten() - y_all[idx]) ** 2)
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+                total += float(loss.detach()) * len(idx)
+            losses.append(total / len(order))
+            bar.update()
+    policy.set_training_mode(False)
+    return losses
+
+
+def _normalizer(env):
+    """The VecNormalize in a stack of SB3 wrappers, or None."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
+
+    while isinstance(env, VecEnvWrapper):
+        if isinstance(env, VecNormalize):
+            return env
+        env = env.venv
+    return None
 
 
 def clone(model, obs: np.ndarray, actions: np.ndarray, *, epochs: int = 10, batch_size: int = 256,

@@ -3,8 +3,9 @@
     python -m train.curves runs/ppo_joint runs/sac_joint ... --out docs/img/rl_learning_curves.png
 
 x: team steps (transitions of a copy of the scenario; a ``shared`` run's vehicle samples are
-divided by N). Left: the players' summed game cost per episode (log scale), right: the share
-of held-out episodes with a contact. Dashed: the reference controller on the same seeds.
+divided by N). Left: the players' summed game cost per episode (log scale); middle, where
+every run's ``eval.csv`` has ``wall_seconds``: the same against the run's wall time; right: the
+share of held-out episodes with a contact. Dashed: the reference controller on the same seeds.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ def read_run(folder) -> dict:
             "steps": np.array([float(r["steps"]) for r in rows]) / per,
             "game_cost": np.array([float(r["game_cost"]) for r in rows]),
             "contact_share": np.array([float(r["contact_share"]) for r in rows]),
+            "wall_seconds": (np.array([float(r["wall_seconds"]) for r in rows])
+                             if rows and "wall_seconds" in rows[0] else None),
             "reference": json.loads((folder / "reference.json").read_text())}
 
 
@@ -37,15 +40,25 @@ def plot(runs: list[dict], path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(12, 4.2), layout="constrained")
+    timed = all(run["wall_seconds"] is not None for run in runs)
+    fig = Figure(figsize=(17 if timed else 12, 4.2), layout="constrained")
     FigureCanvasAgg(fig)
-    ax_cost, ax_contact = fig.subplots(1, 2)
+    axes = fig.subplots(1, 3 if timed else 2)
+    ax_cost, ax_contact = axes[0], axes[-1]
     for n, run in enumerate(runs):
         color = f"C{n}"
         ax_cost.plot(run["steps"], run["game_cost"], color=color, label=run["name"])
         ax_contact.plot(run["steps"], run["contact_share"], color=color, label=run["name"])
         ref = run["reference"]
         ax_cost.axhline(ref["game_cost"], color=color, ls="--", lw=0.8)
+        if timed:
+            axes[1].plot(run["wall_seconds"] / 60, run["game_cost"], color=color, label=run["name"])
+            axes[1].axhline(ref["game_cost"], color=color, ls="--", lw=0.8)
+    if timed:
+        axes[1].set_yscale("log")
+        axes[1].set_xlabel("wall time of the run [min] (evaluations included)")
+        axes[1].set_ylabel("Σ J_i per episode (held-out seeds)")
+        axes[1].grid(alpha=0.3)
     ax_cost.set_yscale("log")
     ax_cost.set_xlabel("team steps")
     ax_cost.set_ylabel("Σ J_i per episode (held-out seeds)")

@@ -102,7 +102,9 @@ class TrainConfig:
     normalize : bool
         VecNormalize on observations and rewards.
     bc_samples, bc_epochs : int
-        Behaviour-cloning warm start (0 samples: none); not with ``residual``.
+        Behaviour-cloning warm start (0 samples: none); not with ``residual``. The
+        observations are normalised with the statistics frozen after the reference's rollout,
+        and PPO's critic is then fitted to the reference's returns (:mod:`train.bc`).
     algo_kwargs : dict
         Passed to the SB3 algorithm (``policy_kwargs`` included).
     """
@@ -351,9 +353,18 @@ rollout is dropped).
                      **cfg.algo_kwargs)
         _save_untrained(model, env if cfg.normalize else None, out / "untrained")
         if cfg.bc_samples:
-            obs, act = bc.collect(env, cfg.bc_samples, progress=progress)
-            losses = bc.clone(model, obs, act, epochs=cfg.bc_epochs, seed=cfg.seed, progress=progress)
-            (out / "bc.json").write_text(json.dumps({"samples": cfg.bc_samples, "epoch_losses": losses}) + "\n")
+            demos = bc.demonstrate(env, cfg.bc_samples, gamma=cfg.algo_kwargs.get("gamma", 0.99), progress=progress)
+            losses = bc.clone(model, demos.obs, demos.actions, epochs=cfg.bc_epochs, seed=cfg.seed, progress=progress)
+            record = {"samples": cfg.bc_samples, "epoch_losses": losses}
+            if cfg.algo == "ppo":
+                record["critic_samples"] = int(demos.complete.sum())
+                if demos.complete.any():
+                    record["critic_losses"] = bc.warm_critic(model, demos, epochs=cfg.bc_epochs, seed=cfg.seed,
+                                                             progress=progress)
+                else:   # too few steps per copy for one whole return: said, and in bc.json
+                    print(f"train.run: the critic is not warmed: {cfg.bc_samples} BC samples hold no whole return "
+                          f"(raise bc_samples; see train.bc.Demonstrations)", file=sys.stderr)
+            write_atomic(out / "bc.json", json.dumps(record) + "\n")
     # written once the run could start: a start that fails leaves no config.json to block the folder
     write_atomic(stored, json.dumps(dataclasses.asdict(cfg), indent=1) + "\n")
     write_atomic(out / "objective.json", json.dumps(aim.as_dict(), indent=1) + "\n")
