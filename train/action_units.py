@@ -1,11 +1,13 @@
 """What one unit of a learner's action is, in m/s^2.
 
 Release 0.1 stretched a policy's ``[-1, 1]`` onto the actuator bound ``±u_max`` (10 m/s^2),
-while the reference's commands on ``Formation-RandomObstacles-v0`` have a median of 0.013 m/s^2
-and a 99th percentile of 2.3, and on ``Formation-Free-v0`` a 99th percentile of 0.12. A fresh
-Gaussian policy (PPO's ``log_std_init=-2``: σ = 0.135 units) then explores with 1.35 m/s^2,
-more than the reference's 90th percentile, and a constant bias of 0.03 units costs thousands
-in Σ J_i: the optimiser works in the wrong units.
+while the 99th percentile of the reference's command components is 0.89 m/s^2 on
+``Formation-RandomObstacles-v0`` (2.3 for release 0.1's switched layer) and 0.12 on
+``Formation-Free-v0``. A fresh Gaussian policy (PPO's ``log_std_init=-2``: σ = 0.135 units)
+then explores with 1.35 m/s^2, more than the reference's 90th percentile, and a constant bias
+of 0.03 units costs thousands in Σ J_i: the optimiser works in the wrong units. On Free, the
+same PPO run ends 4 orders of magnitude worse in release 0.1's unit than in the reference's
+(``docs/rl/free_sanity.md``).
 
 A config's ``action_scale`` sets the unit instead:
 
