@@ -23,6 +23,11 @@ Modes
     acceleration (in units of ``action_scale``, as ``joint``) and rewarded with its own reward, as SuperSuit's
     ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` would give, but batched.
 
+With ``critic_state`` (``shared`` mode; MAPPO), each vehicle's observation is followed by the
+global state of its copy and a one-hot of the vehicle's index: the centralised critic's input
+(:mod:`train.mappo`), which the actor does not read. Without it, ``shared`` is IPPO with
+parameter sharing: actor and critic both on the local observation.
+
 ``reward="log_cost"`` trains on ``-log(1 + c / c0)`` of every vehicle's step cost
 ``c = -r_i >= 0`` (its game cost of the step plus any collision penalty; ``c0`` = 0.1) instead
 of ``-c``: the same order of preference step by step, but a team that drifts away (costs grow
@@ -52,7 +57,7 @@ from formation_env import Episodes, InvalidArgumentError
 from formation_env._validate import positive
 from formation_env.envs.options import make_options
 
-from .features import reference_features
+from .features import critic_features, reference_features
 from .objective import REWARDS, training_reward
 
 MODES = ("joint", "residual", "shared")
@@ -73,6 +78,9 @@ class FormationSB3VecEnv(VecEnv):
     action_scale : float, optional
         Joint and shared modes: m/s^2 per unit of action (default ``u_max``: the box is
         ``[-1, 1]``); the box is ``±u_max / action_scale``.
+    critic_state : bool
+        Shared mode: append the global state and the vehicle's one-hot index to every
+        observation, for a centralised critic (see the module docstring).
     seed : int
         Copy r's first episode is seeded ``seed + r``.
     observation : {"local", "state"}
@@ -93,13 +101,17 @@ class FormationSB3VecEnv(VecEnv):
     def __init__(self, scenario, num_envs: int = 8, *, mode: str = "joint", residual_scale: float = 2.0,
                  seed: int = 0, reset_seeds=None, observation: str = "local", reward: str = "cost",
                  desync_starts: bool = False, residual_cost: float = 0.0, action_scale: float | None = None,
-                 **options) -> None:
+                 critic_state: bool = False, **options) -> None:
         if mode not in MODES:
             raise InvalidArgumentError(f"mode must be one of {MODES}, got {mode!r}")
         if observation not in OBSERVATIONS or (mode == "shared" and observation != "local"):
             raise InvalidArgumentError(f"observation must be one of {OBSERVATIONS} ('local' in shared mode), "
                              f"got {observation!r}")
         self.observation = observation
+        if critic_state and mode != "shared":
+            raise InvalidArgumentError(f"critic_state (a centralised critic per vehicle) needs mode 'shared', "
+                                       f"got mode {mode!r}")
+        self.critic_state = bool(critic_state)
         if reward not in REWARDS:
             raise InvalidArgumentError(f"reward must be one of {REWARDS}, got {reward!r}")
         self.reward = reward
@@ -128,6 +140,9 @@ class FormationSB3VecEnv(VecEnv):
         self.seed_base, self.reset_seeds = int(seed), reset_seeds
         if mode == "shared":
             obs_dim, act_dim, n = self._ep.obs_layout.dim, self.m, self.B * self.N
+            #: where the actor's part of an observation ends (the critic's part follows, if any)
+            self.local_dim = obs_dim
+            obs_dim += (self._ep.core.layout.dim + self.N) if critic_state else 0
         else:
             obs_dim = self._ep.core.layout.dim if observation == "state" else self.N * self._ep.obs_layout.dim
             obs_dim += self.N * self.m if mode == "residual" else 0          # the reference's command
@@ -280,5 +295,7 @@ class FormationSB3VecEnv(VecEnv):
         if self.mode == "residual":
             return np.concatenate([obs, reference_features(self._ep.infos["reference_action"], self.scenario.u_max)],
                                   axis=1)
+        if self.critic_state:
+            return np.concatenate([obs, critic_features(self._ep.state(), self.N)], axis=1)
         return obs
 

@@ -50,6 +50,7 @@ from .files import (
 from .held_out import HeldOutEval, reference_score
 
 ALGOS = {"ppo": PPO, "sac": SAC}
+CRITICS = ("local", "state")
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,10 @@ class TrainConfig:
     desync_starts : bool
         Stagger the training copies: each one's first episode is truncated at a random length
         (:mod:`train.adapters`), so they do not all meet each obstacle at the same time.
+    critic : {"local", "state"}
+        ``shared`` PPO's critic: on each vehicle's local observation, as its actor (IPPO with
+        parameter sharing), or on the global state and the vehicle's index (MAPPO,
+        :mod:`train.mappo`; the actor still sees only its own observation).
     k_vehicles, agent_id : int, bool
         Local observations with the nearest other vehicles and a one-hot of the vehicle's
         index (:class:`formation_env.EnvOptions`; off by default).
@@ -112,6 +117,7 @@ class TrainConfig:
     algo: str = "ppo"
     mode: str = "joint"
     observation: str = "local"
+    critic: str = "local"
     k_vehicles: int = 0
     agent_id: bool = False
     desync_starts: bool = True
@@ -135,7 +141,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         for name, allowed in (("algo", sorted(ALGOS)), ("mode", MODES), ("observation", OBSERVATIONS),
-                              ("reward", REWARDS)):
+                              ("reward", REWARDS), ("critic", CRITICS)):
             if getattr(self, name) not in allowed:
                 raise InvalidArgumentError(f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}")
         fe.get_scenario(text("scenario", self.scenario))   # an unknown ID fails now, with the closest ones
@@ -153,6 +159,9 @@ class TrainConfig:
         if self.collision_penalty is not None:
             positive("collision_penalty", self.collision_penalty, allow_zero=True)
         positive("residual_scale", self.residual_scale)
+        if self.critic == "state" and (self.mode != "shared" or self.algo != "ppo"):
+            raise InvalidArgumentError(f"critic 'state' (MAPPO) is shared PPO's; got algo {self.algo!r}, "
+                                       f"mode {self.mode!r}")
         action_units.check_action_scale(self.action_scale)
         if self.mode == "residual" and self.action_scale != "reference":
             raise InvalidArgumentError(f"action_scale {self.action_scale!r}: a residual's unit is residual_scale "
@@ -197,7 +206,7 @@ def action_scale(cfg: TrainConfig) -> float | None:
 
 def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, reference_info: bool = False):
     return FormationSB3VecEnv(cfg.scenario, num_envs, mode=cfg.mode, residual_scale=cfg.residual_scale,
-                              action_scale=action_scale(cfg),
+                              action_scale=action_scale(cfg), critic_state=cfg.critic == "state",
                               seed=seed, reset_seeds=reset_seeds, observation=cfg.observation, reward=cfg.reward,
                               collision_penalty=objective.config_penalty(cfg), k_vehicles=cfg.k_vehicles,
                               agent_id=cfg.agent_id, desync_starts=cfg.desync_starts and reset_seeds is None,
@@ -349,8 +358,12 @@ rollout is dropped).
     else:
         out.mkdir(parents=True, exist_ok=True)
         env = VecNormalize(venv, gamma=cfg.algo_kwargs.get("gamma", 0.99)) if cfg.normalize else venv
-        model = Algo("MlpPolicy", env, seed=cfg.seed, device="cpu", tensorboard_log=str(out / "tb"),
-                     **cfg.algo_kwargs)
+        policy, kwargs = "MlpPolicy", dict(cfg.algo_kwargs)
+        if cfg.critic == "state":   # MAPPO: the critic on the global state, the actor on its own observation
+            from .mappo import CentralCriticPolicy
+            policy = CentralCriticPolicy
+            kwargs["policy_kwargs"] = {**kwargs.get("policy_kwargs", {}), "local_dim": venv.unwrapped.local_dim}
+        model = Algo(policy, env, seed=cfg.seed, device="cpu", tensorboard_log=str(out / "tb"), **kwargs)
         _save_untrained(model, env if cfg.normalize else None, out / "untrained")
         if cfg.bc_samples:
             demos = bc.demonstrate(env, cfg.bc_samples, gamma=cfg.algo_kwargs.get("gamma", 0.99), progress=progress)
@@ -401,7 +414,7 @@ rollout is dropped).
             "reference_avoid": venv.unwrapped.reference_avoid,
             "seed": cfg.seed, "k_vehicles": cfg.k_vehicles, "agent_id": cfg.agent_id,
             "sees_reference": cfg.mode == "residual", "residual_cost": cfg.residual_cost,
-            "action_scale": None if cfg.mode == "residual" else venv.unwrapped.scale}
+            "action_scale": None if cfg.mode == "residual" else venv.unwrapped.scale, "critic": cfg.critic}
     write_atomic(out / "meta.json", json.dumps(meta, indent=1) + "\n")
     if (out / "untrained" / "model.zip").exists():   # the same run before its first update
         write_atomic(out / "untrained" / "meta.json", json.dumps({**meta, "steps": 0}, indent=1) + "\n")
