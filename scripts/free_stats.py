@@ -1,0 +1,111 @@
+"""IPPO against MAPPO on Formation-Free-v0 over training seeds, with the statistics a referee asks for.
+
+    .venv/bin/python scripts/free_stats.py [--eval-seeds 20] [--out docs/rl/free_seeds.md]
+
+Reads the runs of ``scripts/free_seeds.py`` (``docs/rl/runs/seeds/<config>_s<k>``), scores every
+final model, the reference and the ``zero`` floor on the same held-out episodes of the training
+distribution (seeds 20,000 and up), and reports, per configuration:
+
+* the IQM of the normalised cost ``Σ J_i(policy) / Σ J_i(reference)`` of each (training seed,
+  episode) pair, with a 95 % stratified-bootstrap interval (rliable: runs resampled within each
+  evaluation episode, 2,000 resamples);
+* the paired difference ``Σ J_i(policy) - Σ J_i(reference)`` on the same episodes: its mean
+  over the (training seed, episode) pairs with a bootstrap interval of the same kind, and MAPPO
+  minus IPPO paired by training seed and episode;
+* the contact-free share and each run's own numbers, with the floors.
+
+The learning curves of every run go to ``docs/img/rl_free_seeds.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+import formation_env as fe
+
+RUNS = Path("docs/rl/runs/seeds")
+SCENARIO = "Formation-Free-v0"
+FIRST_SEED = 20_000
+NAMES = {"ppo_free": "IPPO (critic on the local observation)", "ppo_free_mappo": "MAPPO (critic on the state)"}
+FIGURE = Path("docs/img/rl_free_seeds.png")
+REPS = 2000
+
+
+def _episodes(policies, seeds) -> tuple[np.ndarray, np.ndarray]:
+    res = fe.simulate_batch(SCENARIO, policies, seeds)
+    costs = np.array([r.player_costs.sum() for r in res])
+    free = np.array([r.metrics["obstacle_collisions"] == 0 and r.metrics["vehicle_collisions"] == 0 for r in res])
+    return costs, free
+
+
+def _interval(scores: np.ndarray, statistic) -> tuple[float, float, float]:
+    """rliable's point estimate and 95 % stratified-bootstrap interval of ``statistic`` over a
+    (runs, episodes) matrix: runs resampled within each episode."""
+    from rliable import library as rly
+
+    point, ci = rly.get_interval_estimates({"x": scores}, lambda s: np.array([statistic(s)]), reps=REPS)
+    return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--eval-seeds", type=int, default=20)
+    ap.add_argument("--out", default="docs/rl/free_seeds.md")
+    args = ap.parse_args()
+    from rliable import metrics
+
+    from train.curves import plot, read_run
+    from train.policies import TrainedPolicy
+
+    np.random.seed(0)                           # rliable's bootstrap draws from numpy's global generator
+    sc = fe.get_scenario(SCENARIO)
+    seeds = list(range(FIRST_SEED, FIRST_SEED + args.eval_seeds))
+    ref, _ = _episodes([fe.make_policy(sc.reference_policy, sc) for _ in seeds], seeds)
+    zero, zero_free = _episodes([fe.make_policy("zero", sc) for _ in seeds], seeds)
+    table = ["| policy | training seeds | steps per run | IQM of Σ J_i / reference's [95 % CI] | "
+             "Σ J_i − reference's, paired: mean [95 % CI] | contact-free | each run's mean Σ J_i |",
+             "|---|---:|---:|---:|---:|---:|---|",
+             f"| reference (`{sc.reference_policy}`) | – | – | 1 | 0 | 100 % | {ref.mean():.4g} |",
+             f"| `zero` (floor) | – | – | {metrics.aggregate_iqm(zero[None] / ref):.3g} | "
+             f"{(zero - ref).mean():+.4g} | {zero_free.mean():.0%} | {zero.mean():.4g} |"]
+    costs, folders = {}, []
+    for config, name in NAMES.items():
+        runs = sorted(RUNS.glob(f"{config}_s*"), key=lambda p: int(p.name.rsplit("_s", 1)[1]))
+        runs = [r for r in runs if (r / "meta.json").exists()]
+        if not runs:
+            continue
+        folders += runs
+        per = [_episodes([TrainedPolicy(sc, r / "model.zip") for _ in seeds], seeds) for r in runs]
+        c = np.array([x[0] for x in per])                                 # (runs, episodes)
+        free = np.array([x[1] for x in per])
+        costs[config] = c
+        iqm = _interval(c / ref, metrics.aggregate_iqm)
+        diff = _interval(c - ref, np.mean)
+        steps = json.loads((runs[0] / "meta.json").read_text())["steps"]
+        table.append(f"| {name} | {len(runs)} | {steps:,} | {iqm[0]:.3g} [{iqm[1]:.3g}, {iqm[2]:.3g}] | "
+                     f"{diff[0]:+.4g} [{diff[1]:+.4g}, {diff[2]:+.4g}] | {free.mean():.0%} | "
+                     + ", ".join(f"{x:.4g}" for x in c.mean(axis=1)) + " |")
+    lines = [f"`{SCENARIO}`, {args.eval_seeds} held-out episodes ({FIRST_SEED}–{FIRST_SEED + args.eval_seeds - 1}) "
+             "of the training distribution, every policy on the same episodes; intervals are 95 % "
+             f"stratified-bootstrap intervals over (training seed, episode), {REPS} resamples, runs "
+             "resampled within each episode (rliable; `scripts/free_stats.py`).", "", *table]
+    if len(costs) == 2:
+        a, b = costs["ppo_free"], costs["ppo_free_mappo"]
+        k = min(len(a), len(b))
+        d = _interval(b[:k] - a[:k], np.mean)
+        lines += ["", f"MAPPO − IPPO, paired by training seed (0–{k - 1}) and episode: {d[0]:+.4g} "
+                  f"[{d[1]:+.4g}, {d[2]:+.4g}] in Σ J_i."]
+    text = "\n".join(lines) + "\n"
+    Path(args.out).write_text(text)
+    if folders:
+        plot([read_run(r) for r in folders], FIGURE)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,40 @@
+"""The statistics of scripts/free_stats.py: rliable's IQM and stratified bootstrap, wired right."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rliable")
+import scipy.stats  # noqa: E402
+
+
+def _script():
+    path = Path(__file__).resolve().parents[1] / "scripts" / "free_stats.py"
+    spec = importlib.util.spec_from_file_location("free_stats", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_iqm_is_the_25_percent_trimmed_mean_of_every_run_episode_pair_and_its_interval_holds_it():
+    from rliable import metrics
+
+    mod = _script()
+    np.random.seed(0)
+    scores = np.random.default_rng(1).lognormal(size=(5, 20))
+    point, low, high = mod._interval(scores, metrics.aggregate_iqm)
+    assert point == pytest.approx(scipy.stats.trim_mean(scores.reshape(-1), 0.25))
+    assert low < point < high
+
+
+def test_a_constant_score_has_a_degenerate_interval_and_runs_are_resampled_within_episodes():
+    mod = _script()
+    np.random.seed(0)
+    flat = np.full((5, 20), 3.0)
+    assert mod._interval(flat, np.mean) == pytest.approx((3.0, 3.0, 3.0))
+    # episodes differ but every run agrees within an episode: resampling runs inside each episode
+    # (stratified) cannot move the mean, where resampling the pairs would
+    same_runs = np.tile(np.arange(20.0), (5, 1))
+    assert mod._interval(same_runs, np.mean) == pytest.approx((9.5, 9.5, 9.5))
