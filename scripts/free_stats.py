@@ -61,7 +61,7 @@ def main() -> int:
     from train.curves import plot, read_run
     from train.policies import TrainedPolicy
 
-    np.random.seed(0)                           # rliable's bootstrap draws from numpy's global generator
+    np.random.seed(0)  # noqa: NPY002 - rliable draws its bootstrap from numpy's global generator
     sc = fe.get_scenario(SCENARIO)
     seeds = list(range(FIRST_SEED, FIRST_SEED + args.eval_seeds))
     ref, _ = _episodes([fe.make_policy(sc.reference_policy, sc) for _ in seeds], seeds)

@@ -22,7 +22,7 @@ def test_the_iqm_is_the_25_percent_trimmed_mean_of_every_run_episode_pair_and_it
     from rliable import metrics
 
     mod = _script()
-    np.random.seed(0)
+    np.random.seed(0)  # noqa: NPY002 - rliable draws its bootstrap from numpy's global generator
     scores = np.random.default_rng(1).lognormal(size=(5, 20))
     point, low, high = mod._interval(scores, metrics.aggregate_iqm)
     assert point == pytest.approx(scipy.stats.trim_mean(scores.reshape(-1), 0.25))
@@ -31,7 +31,7 @@ def test_the_iqm_is_the_25_percent_trimmed_mean_of_every_run_episode_pair_and_it
 
 def test_a_constant_score_has_a_degenerate_interval_and_runs_are_resampled_within_episodes():
     mod = _script()
-    np.random.seed(0)
+    np.random.seed(0)  # noqa: NPY002 - rliable draws its bootstrap from numpy's global generator
     flat = np.full((5, 20), 3.0)
     assert mod._interval(flat, np.mean) == pytest.approx((3.0, 3.0, 3.0))
     # episodes differ but every run agrees within an episode: resampling runs inside each episode
