@@ -172,3 +172,37 @@ def test_the_critic_warms_to_the_references_returns_and_cloning_reaches_the_refe
     cloned = team_episodes(held, lambda o: model.predict(env.normalize_obs(o), deterministic=True)[0])
     ref = reference_score(held)
     assert cloned["game_cost"] < 1.2 * ref["game_cost"]    # the observation and the unit suffice for Nash
+
+
+def test_dagger_queries_the_reference_on_the_learners_own_states():
+    from train.bc import learner_states
+
+    class Still:                                   # a learner that never accelerates
+        def predict(self, obs, deterministic=True):
+            return np.zeros((len(obs), 2), np.float32), None
+
+    env = FormationSB3VecEnv(SID, 1, mode="shared", seed=2, action_scale=0.5, reference_info=True)
+    xs, ys = learner_states(env, Still(), 10 * 30)
+    # second route: the same episode coasting, the reference asked on each state it passes
+    twin = FormationSB3VecEnv(SID, 1, mode="shared", seed=2, action_scale=0.5, reference_info=False)
+    twin.reset()
+    ref = fe.make_policy("nash-nsb-all", SID)
+    want_x, want_y = [], []
+    for _ in range(30):
+        want_x.append(twin.local_observations().reshape(10, -1))
+        want_y.append(ref(twin.states())[0] / 0.5)
+        twin.step(np.zeros((10, 2), np.float32))
+    np.testing.assert_array_equal(xs, np.concatenate(want_x))              # the learner's states, not the reference's
+    np.testing.assert_allclose(ys, np.concatenate(want_y), rtol=1e-6, atol=1e-7)
+    assert np.abs(ys).max() > 0                     # the reference does want to act there
+
+
+def test_a_dagger_run_records_its_rounds(tmp_path):
+    cfg = TrainConfig(scenario="Formation-Free-v0", mode="shared", num_envs=2, total_steps=64, eval_every=64,
+                      checkpoint_every=64, eval_seeds=[10_000], bc_samples=400, bc_epochs=2, dagger_rounds=2,
+                      collision_penalty=0.0, algo_kwargs={"n_steps": 32, "batch_size": 64})
+    train(cfg, tmp_path / "run", progress=False)
+    rounds = json.loads((tmp_path / "run" / "bc.json").read_text())["dagger"]
+    assert [r["round"] for r in rounds] == [1, 2] and [r["samples"] for r in rounds] == [800, 1200]
+    with pytest.raises(fe.InvalidArgumentError, match="dagger_rounds needs bc_samples"):
+        TrainConfig(scenario=SID, mode="shared", dagger_rounds=1)

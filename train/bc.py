@@ -4,7 +4,8 @@ The reference controller's action for every observation is in the infos of the c
 (``reference_info=True``); :func:`collect` rolls the reference out through the training env
 (so VecNormalize's statistics warm up on the states it visits, then are frozen for the
 samples) and :func:`clone` fits the policy to it: PPO's Gaussian by maximum likelihood, SAC's
-actor by least squares on its deterministic (squashed) action. :func:`warm_critic` then fits
+actor by least squares on its deterministic (squashed) action. :func:`dagger` then lets the
+cloned learner drive and the online reference label the states it visits. :func:`warm_critic` fits
 PPO's value network to the reference's returns, so that the first update does not start from
 a critic that knows nothing.
 """
@@ -24,7 +25,8 @@ from formation_env.progress import Progress
 class Demonstrations:
     """The reference driving the training env: what behaviour cloning and the critic's warm-up fit.
 
-    ``obs`` (S, dim) as the policy sees them (normalised with the frozen statistics),
+    ``obs`` (S, dim) as the policy sees them (normalised with the frozen statistics; ``raw_obs``
+    before normalisation, what DAgger normalises again as the statistics move),
     ``actions`` (S, act_dim) in action units, ``returns`` (S,) the discounted returns-to-go of
     the training reward as the algorithm sees it (VecNormalize-scaled with the frozen statistics),
     and ``complete`` (S,) where that return is whole: its episode ended inside the collection, or
@@ -36,10 +38,36 @@ class Demonstrations:
     actions: np.ndarray
     returns: np.ndarray
     complete: np.ndarray
+    raw_obs: np.ndarray | None = None
 
 
 #: a return-to-go is whole when the steps after the collection weigh less than this
 TAIL = 0.01
+
+
+def _roll(env, samples: int, drive, what: str, progress) -> tuple[np.ndarray, ...]:
+    """``samples`` steps of ``env`` driven by ``drive(obs, reference_action) -> action``: the raw
+    observations, the reference's action at each (the label), raw rewards and dones, time-major."""
+    base = env.unwrapped              # the FormationSB3VecEnv under any SB3 wrappers
+    norm = _normalizer(env)
+    obs = env.reset()
+    xs, ys, rs, ds = [], [], [], []
+    with Progress(samples, what, enabled=progress) as bar:
+        while sum(len(x) for x in xs) < samples:
+            label = np.clip(base.reference_actions(), -base.action_bound, base.action_bound)
+            xs.append(np.array(norm.get_original_obs() if norm is not None else obs, np.float32))
+            ys.append(label)
+            obs, rew, done, _ = env.step(drive(obs, label))
+            rs.append(np.array(norm.get_original_reward() if norm is not None else rew, np.float64))
+            ds.append(np.asarray(done, bool))
+            bar.update(len(label))
+    return np.array(xs), np.array(ys), np.array(rs), np.array(ds)
+
+
+def _frozen(env, raw: np.ndarray) -> np.ndarray:
+    """Observations as the policy sees them now: normalised with the current statistics, frozen."""
+    norm = _normalizer(env)
+    return raw if norm is None else np.asarray(norm.normalize_obs(raw), np.float32)
 
 
 def demonstrate(env, samples: int, *, gamma: float = 0.99, progress: bool | None = None) -> Demonstrations:
@@ -50,20 +78,8 @@ def demonstrate(env, samples: int, *, gamma: float = 0.99, progress: bool | None
     final, frozen statistics, the ones the policy then starts reinforcement learning with, so
     every sample is seen as the cloned policy will see it.
     """
-    base = env.unwrapped              # the FormationSB3VecEnv under any SB3 wrappers
+    xs, ys, rew, done = _roll(env, samples, lambda _obs, label: label, "BC: rolling out the reference", progress)
     norm = _normalizer(env)
-    obs = env.reset()
-    xs, ys, rs, ds = [], [], [], []
-    with Progress(samples, "BC: rolling out the reference", enabled=progress) as bar:
-        while sum(len(x) for x in xs) < samples:
-            act = np.clip(base.reference_actions(), -base.action_bound, base.action_bound)
-            xs.append(np.array(norm.get_original_obs() if norm is not None else obs, np.float32))
-            ys.append(act)
-            obs, rew, done, _ = env.step(act)
-            rs.append(np.array(norm.get_original_reward() if norm is not None else rew, np.float64))
-            ds.append(np.asarray(done, bool))
-            bar.update(len(act))
-    rew, done = np.array(rs), np.array(ds)                     # (steps, n), time-major
     if norm is not None:
         rew = np.asarray(norm.normalize_reward(rew), np.float64)
     ret, ended = np.zeros_like(rew), np.zeros_like(done)
@@ -74,12 +90,37 @@ def demonstrate(env, samples: int, *, gamma: float = 0.99, progress: bool | None
         ret[t], ended[t] = g, seen
     left = len(rew) - np.arange(len(rew))[:, None]
     complete = ended | (gamma ** left < TAIL)
-    x = np.concatenate(xs)
-    if norm is not None:
-        x = np.asarray(norm.normalize_obs(x), np.float32)
     keep = slice(0, samples)
-    return Demonstrations(x[keep], np.concatenate(ys)[keep], ret.reshape(-1)[keep].astype(np.float32),
-                          complete.reshape(-1)[keep])
+    x = _frozen(env, xs.reshape(-1, xs.shape[-1]))
+    return Demonstrations(x[keep], ys.reshape(-1, ys.shape[-1])[keep], ret.reshape(-1)[keep].astype(np.float32),
+                          complete.reshape(-1)[keep], raw_obs=xs.reshape(-1, xs.shape[-1])[keep])
+
+
+def learner_states(env, model, samples: int, *, progress: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``samples`` steps of the learner (deterministic) driving ``env``: the raw observations it
+    visits and the reference's action at each of them (DAgger's queries)."""
+    xs, ys, _, _ = _roll(env, samples, lambda obs, _label: model.predict(obs, deterministic=True)[0],
+                         "DAgger: the learner drives, the reference labels", progress)
+    return xs.reshape(-1, xs.shape[-1])[:samples], ys.reshape(-1, ys.shape[-1])[:samples]
+
+
+def dagger(model, env, demos: Demonstrations, rounds: int, samples: int, *, epochs: int = 10, seed: int = 0,
+           progress: bool | None = None) -> list[dict]:
+    """DAgger (Ross et al., 2011) from a cloned start: ``rounds`` times, the learner drives
+    ``env`` for ``samples`` steps, the online reference labels every state it visits, the
+    labels join the data set and the policy is fitted again on all of it (normalised with the
+    statistics of the moment). Returns per round the learner's mean squared distance to the
+    labels on its own states before the refit (its on-policy imitation error) and the data size.
+    """
+    x_raw, y = demos.raw_obs, demos.actions
+    out = []
+    for r in range(int(rounds)):
+        xs, ys = learner_states(env, model, samples, progress=progress)
+        before = float(np.mean((model.predict(_frozen(env, xs), deterministic=True)[0] - ys) ** 2))
+        x_raw, y = np.concatenate([x_raw, xs]), np.concatenate([y, ys])
+        clone(model, _frozen(env, x_raw), y, epochs=epochs, seed=seed + r + 1, progress=progress)
+        out.append({"round": r + 1, "on_policy_error": before, "samples": int(len(y))})
+    return out
 
 
 def collect(env, samples: int, *, progress: bool | None = None) -> tuple[np.ndarray, np.ndarray]:

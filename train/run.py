@@ -110,6 +110,10 @@ class TrainConfig:
         Behaviour-cloning warm start (0 samples: none); not with ``residual``. The
         observations are normalised with the statistics frozen after the reference's rollout,
         and PPO's critic is then fitted to the reference's returns (:mod:`train.bc`).
+    dagger_rounds : int
+        After the cloning, rounds of DAgger (:func:`train.bc.dagger`): the learner drives for
+        ``bc_samples`` steps, the online reference labels its states, the policy is refitted on
+        everything; needs ``bc_samples``.
     algo_kwargs : dict
         Passed to the SB3 algorithm (``policy_kwargs`` included).
     """
@@ -137,6 +141,7 @@ class TrainConfig:
     normalize: bool = True
     bc_samples: int = 0
     bc_epochs: int = 10
+    dagger_rounds: int = 0
     algo_kwargs: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -149,6 +154,9 @@ class TrainConfig:
             integer(name, getattr(self, name), low=1)
         integer("seed", self.seed, low=0)
         integer("bc_samples", self.bc_samples, low=0)
+        integer("dagger_rounds", self.dagger_rounds, low=0)
+        if self.dagger_rounds and not self.bc_samples:
+            raise InvalidArgumentError("dagger_rounds needs bc_samples (the samples of each round) > 0")
         integer("k_vehicles", self.k_vehicles, low=0)
         flag("agent_id", self.agent_id)
         flag("desync_starts", self.desync_starts)
@@ -369,6 +377,9 @@ rollout is dropped).
             demos = bc.demonstrate(env, cfg.bc_samples, gamma=cfg.algo_kwargs.get("gamma", 0.99), progress=progress)
             losses = bc.clone(model, demos.obs, demos.actions, epochs=cfg.bc_epochs, seed=cfg.seed, progress=progress)
             record = {"samples": cfg.bc_samples, "epoch_losses": losses}
+            if cfg.dagger_rounds:
+                record["dagger"] = bc.dagger(model, env, demos, cfg.dagger_rounds, cfg.bc_samples,
+                                             epochs=cfg.bc_epochs, seed=cfg.seed, progress=progress)
             if cfg.algo == "ppo":
                 record["critic_samples"] = int(demos.complete.sum())
                 if demos.complete.any():
