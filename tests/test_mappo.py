@@ -25,8 +25,14 @@ def test_each_vehicle_observes_its_own_view_then_the_state_and_its_index():
     obs, local = env.reset(), plain.reset()
     d, N = env.local_dim, env.N
     np.testing.assert_array_equal(obs[:, :d], local)                       # the actor's part: IPPO's observation
-    state = env.states().astype(np.float32)
-    np.testing.assert_array_equal(obs[:, d:-N], np.repeat(state, N, axis=0))  # every vehicle sees its copy's state
+    # every vehicle sees its copy's state in the team's frame: by hand from the unpacked state
+    s = env._ep.core.layout.unpack(env.states())
+    lead = env.scenario.formation.leader
+    k = s["obs_present"][..., None]
+    team = np.concatenate([s["e"].reshape(2, -1), ((s["obs_p"] - s["p_d"][:, lead, None]) * k).reshape(2, -1),
+                           ((s["obs_v"] - s["v_d"][:, lead, None]) * k).reshape(2, -1),
+                           s["obs_r"] * s["obs_present"], s["obs_present"], s["a_ref"]], axis=1)
+    np.testing.assert_allclose(obs[:, d:-N], np.repeat(team, N, axis=0).astype(np.float32))
     np.testing.assert_array_equal(obs[:, -N:], np.tile(np.eye(N, dtype=np.float32), (2, 1)))
     with pytest.raises(fe.InvalidArgumentError, match="needs mode 'shared'"):
         FormationSB3VecEnv(SID, 2, mode="joint", critic_state=True)

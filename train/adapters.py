@@ -24,8 +24,9 @@ Modes
     ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` would give, but batched.
 
 With ``critic_state`` (``shared`` mode; MAPPO), each vehicle's observation is followed by the
-global state of its copy and a one-hot of the vehicle's index: the centralised critic's input
-(:mod:`train.mappo`), which the actor does not read. Without it, ``shared`` is IPPO with
+global state of its copy in the team's frame and a one-hot of the vehicle's index
+(:func:`train.features.critic_features`): the centralised critic's input (:mod:`train.mappo`),
+which the actor does not read. Without it, ``shared`` is IPPO with
 parameter sharing: actor and critic both on the local observation.
 
 ``reward="log_cost"`` trains on ``-log(1 + c / c0)`` of every vehicle's step cost
@@ -57,7 +58,7 @@ from formation_env import Episodes, InvalidArgumentError
 from formation_env._validate import positive
 from formation_env.envs.options import make_options
 
-from .features import critic_features, reference_features
+from .features import critic_dim, critic_features, reference_features
 from .objective import REWARDS, training_reward
 
 MODES = ("joint", "residual", "shared")
@@ -142,7 +143,7 @@ class FormationSB3VecEnv(VecEnv):
             obs_dim, act_dim, n = self._ep.obs_layout.dim, self.m, self.B * self.N
             #: where the actor's part of an observation ends (the critic's part follows, if any)
             self.local_dim = obs_dim
-            obs_dim += (self._ep.core.layout.dim + self.N) if critic_state else 0
+            obs_dim += critic_dim(self._ep.core.layout) if critic_state else 0
         else:
             obs_dim = self._ep.core.layout.dim if observation == "state" else self.N * self._ep.obs_layout.dim
             obs_dim += self.N * self.m if mode == "residual" else 0          # the reference's command
@@ -296,6 +297,7 @@ class FormationSB3VecEnv(VecEnv):
             return np.concatenate([obs, reference_features(self._ep.infos["reference_action"], self.scenario.u_max)],
                                   axis=1)
         if self.critic_state:
-            return np.concatenate([obs, critic_features(self._ep.state(), self.N)], axis=1)
+            return np.concatenate([obs, critic_features(self._ep.state(), self._ep.core.layout,
+                                                        self.scenario.formation.leader)], axis=1)
         return obs
 

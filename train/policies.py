@@ -28,7 +28,7 @@ from formation_env import (
     register_policy,
 )
 
-from .features import critic_features, reference_features
+from .features import critic_dim, critic_features, reference_features
 
 
 class TrainedPolicy(Policy):
@@ -69,7 +69,7 @@ class TrainedPolicy(Policy):
             want += self.layout.n * self.layout.m
         self._critic_state = self.meta.get("critic", "local") == "state"
         if self._critic_state:                 # MAPPO: the critic's part follows (the actor does not read it)
-            want += self.layout.dim + self.layout.n
+            want += critic_dim(self.layout)
         if self.model.observation_space.shape != (want,):
             raise ValueError(f"{path} was trained on observations of shape {self.model.observation_space.shape}; "
                              f"{scenario.id} gives ({want},)")
@@ -109,7 +109,7 @@ class TrainedPolicy(Policy):
             if self.meta.get("sees_reference", False):       # runs of earlier releases did not
                 obs = np.concatenate([obs, reference_features(nominal, lim)], axis=1)
         if self._critic_state:
-            obs = np.concatenate([obs, critic_features(states, N)], axis=1)
+            obs = np.concatenate([obs, critic_features(states, self.layout, self.scenario.formation.leader)], axis=1)
         act, _ = self.model.predict(self._normalize(obs), deterministic=True)
         bound = float(self.model.action_space.high.flat[0])
         act = np.clip(np.asarray(act, dtype=float).reshape(B, N, m), -bound, bound)   # the model's action space
