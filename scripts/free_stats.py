@@ -30,7 +30,8 @@ import formation_env as fe
 RUNS = Path("docs/rl/runs/seeds")
 SCENARIO = "Formation-Free-v0"
 FIRST_SEED = 20_000
-NAMES = {"ppo_free": "IPPO (critic on the local observation)", "ppo_free_mappo": "MAPPO (critic on the state)"}
+NAMES = {"ppo_free": "IPPO (critic on the local observation)",
+         "ppo_free_mappo": "MAPPO (critic on the state in the team's frame)"}
 FIGURE = Path("docs/img/rl_free_seeds.png")
 REPS = 2000
 
@@ -64,12 +65,12 @@ def main() -> int:
     np.random.seed(0)  # noqa: NPY002 - rliable draws its bootstrap from numpy's global generator
     sc = fe.get_scenario(SCENARIO)
     seeds = list(range(FIRST_SEED, FIRST_SEED + args.eval_seeds))
-    ref, _ = _episodes([fe.make_policy(sc.reference_policy, sc) for _ in seeds], seeds)
+    ref, ref_free = _episodes([fe.make_policy(sc.reference_policy, sc) for _ in seeds], seeds)
     zero, zero_free = _episodes([fe.make_policy("zero", sc) for _ in seeds], seeds)
     table = ["| policy | training seeds | steps per run | IQM of Σ J_i / reference's [95 % CI] | "
              "Σ J_i − reference's, paired: mean [95 % CI] | contact-free | each run's mean Σ J_i |",
              "|---|---:|---:|---:|---:|---:|---|",
-             f"| reference (`{sc.reference_policy}`) | – | – | 1 | 0 | 100 % | {ref.mean():.4g} |",
+             f"| reference (`{sc.reference_policy}`) | – | – | 1 | 0 | {ref_free.mean():.0%} | {ref.mean():.4g} |",
              f"| `zero` (floor) | – | – | {metrics.aggregate_iqm(zero[None] / ref):.3g} | "
              f"{(zero - ref).mean():+.4g} | {zero_free.mean():.0%} | {zero.mean():.4g} |"]
     costs, folders = {}, []
