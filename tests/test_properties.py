@@ -189,3 +189,12 @@ def test_pettingzoo_actions(action):
 def test_seeds(seed):
     taken_or_refused(lambda: ENV.reset(seed=seed), lambda out: finite(list(out[0].values())))
     taken_or_refused(lambda: VEC.reset(seed=seed), lambda out: finite(out[0]))
+
+
+def test_a_circle_too_tight_to_turn_is_refused_not_turned_into_nan():
+    # found by hypothesis: a subnormal radius made speed / radius infinite and the reference NaN at t = 0
+    with pytest.raises(fe.InvalidArgumentError, match="turns at inf rad/s"):
+        fe.Circle(np.zeros(2), 2.225073858507e-311, 1.0)
+    with pytest.raises(fe.InvalidArgumentError, match="centripetal acceleration"):
+        fe.Circle(np.zeros(2), 1e-3, 100.0)             # 1e5 rad/s is allowed, 1e7 m/s^2 is not
+    assert np.isfinite(fe.Circle(np.zeros(2), 1e-3, 1.0)(np.linspace(0, 40, 9))[0]).all()

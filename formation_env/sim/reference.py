@@ -64,6 +64,12 @@ class Circle:
                                        f"(counter-clockwise if > 0), got {self.speed!r}")
         object.__setattr__(self, "speed", sp)
         object.__setattr__(self, "phase", real("phase", self.phase))
+        # a tiny radius turns a finite speed into an infinite turn rate (then NaN at t = 0)
+        w, a = abs(sp) / self.radius, sp * sp / self.radius
+        if not (w <= MAX_MAGNITUDE and a <= MAX_MAGNITUDE):
+            raise InvalidArgumentError(
+                f"a circle of radius {self.radius!r} m at speed {sp!r} m/s turns at {w:.3g} rad/s with a "
+                f"centripetal acceleration of {a:.3g} m/s^2; both must be at most {MAX_MAGNITUDE:g} ({scale})")
 
     @property
     def dim(self) -> int:
