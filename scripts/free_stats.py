@@ -36,11 +36,27 @@ FIGURE = Path("docs/img/rl_free_seeds.png")
 REPS = 2000
 
 
-def _episodes(policies, seeds) -> tuple[np.ndarray, np.ndarray]:
+PLAYERS: dict = {}   # policy name -> mean J_i per player over its episodes (the per-player table)
+
+
+def _episodes(policies, seeds, name: str | None = None) -> tuple[np.ndarray, np.ndarray]:
     res = fe.simulate_batch(SCENARIO, policies, seeds)
     costs = np.array([r.player_costs.sum() for r in res])
     free = np.array([r.metrics["obstacle_collisions"] == 0 and r.metrics["vehicle_collisions"] == 0 for r in res])
+    if name is not None:
+        PLAYERS.setdefault(name, []).append(np.mean([r.player_costs for r in res], axis=0))
     return costs, free
+
+
+def _player_table(leader: int) -> list[str]:
+    names = list(PLAYERS)
+    means = {n: np.mean(PLAYERS[n], axis=0) for n in names}
+    n_players = len(next(iter(means.values())))
+    out = ["| player | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
+    for i in range(n_players):
+        out.append(f"| {i}{' (leader)' if i == leader else ''} | "
+                   + " | ".join(f"{means[n][i]:.4g}" for n in names) + " |")
+    return out
 
 
 def _interval(scores: np.ndarray, statistic) -> tuple[float, float, float]:
@@ -65,8 +81,8 @@ def main() -> int:
     np.random.seed(0)  # noqa: NPY002 - rliable draws its bootstrap from numpy's global generator
     sc = fe.get_scenario(SCENARIO)
     seeds = list(range(FIRST_SEED, FIRST_SEED + args.eval_seeds))
-    ref, ref_free = _episodes([fe.make_policy(sc.reference_policy, sc) for _ in seeds], seeds)
-    zero, zero_free = _episodes([fe.make_policy("zero", sc) for _ in seeds], seeds)
+    ref, ref_free = _episodes([fe.make_policy(sc.reference_policy, sc) for _ in seeds], seeds, "reference")
+    zero, zero_free = _episodes([fe.make_policy("zero", sc) for _ in seeds], seeds, "zero")
     table = ["| policy | training seeds | steps per run | IQM of Σ J_i / reference's [95 % CI] | "
              "Σ J_i − reference's, paired: mean [95 % CI] | contact-free | each run's mean Σ J_i |",
              "|---|---:|---:|---:|---:|---:|---|",
@@ -80,7 +96,8 @@ def main() -> int:
         if not runs:
             continue
         folders += runs
-        per = [_episodes([TrainedPolicy(sc, r / "model.zip") for _ in seeds], seeds) for r in runs]
+        per = [_episodes([TrainedPolicy(sc, r / "model.zip") for _ in seeds], seeds, name.split(" (")[0])
+               for r in runs]
         c = np.array([x[0] for x in per])                                 # (runs, episodes)
         free = np.array([x[1] for x in per])
         costs[config] = c
@@ -100,6 +117,8 @@ def main() -> int:
         d = _interval(b[:k] - a[:k], np.mean)
         lines += ["", f"MAPPO − IPPO, paired by training seed (0–{k - 1}) and episode: {d[0]:+.4g} "
                   f"[{d[1]:+.4g}, {d[2]:+.4g}] in Σ J_i."]
+    lines += ["", "Each player's mean J_i (learned policies: over their training seeds and the episodes):", "",
+              *_player_table(sc.formation.leader)]
     text = "\n".join(lines) + "\n"
     Path(args.out).write_text(text)
     if folders:
