@@ -146,28 +146,12 @@ def warm_critic(model, demos: Demonstrations, *, epochs: int = 10, batch_size: i
     if idx_ok.size == 0:
         raise InvalidArgumentError("no whole return in the demonstrations: collect more samples per copy "
                                    f"(a return is whole once the steps left weigh < {TAIL})")
-    gen = np.random.default_rng(seed)
     params = list(policy.mlp_extractor.value_net.parameters()) + list(policy.value_net.parameters())
-    opt = th.optim.Adam(params, lr=lr)
-    x_all = th.as_tensor(demos.obs[idx_ok], device=policy.device)
-    y_all = th.as_tensor(demos.returns[idx_ok], device=policy.device)
-    losses = []
-    policy.set_training_mode(True)
-    with Progress(epochs, "BC: warming the critic", enabled=progress) as bar:
-        for _ in range(epochs):
-            order = gen.permutation(len(idx_ok))
-            total = 0.0
-            for start in range(0, len(order), batch_size):
-                idx = th.as_tensor(order[start:start + batch_size], device=policy.device)
-                loss = th.mean((policy.predict_values(x_all[idx]).flatten() - y_all[idx]) ** 2)
-                opt.zero_grad()
-                loss.backward()
-                opt.step()
-                total += float(loss.detach()) * len(idx)
-            losses.append(total / len(order))
-            bar.update()
-    policy.set_training_mode(False)
-    return losses
+
+    def loss(x, y):
+        return th.mean((policy.predict_values(x).flatten() - y) ** 2)
+    return _fit(policy, params, demos.obs[idx_ok], demos.returns[idx_ok], loss, epochs=epochs, batch_size=batch_size,
+                lr=lr, seed=seed, what="BC: warming the critic", progress=progress)
 
 
 def _normalizer(env):
@@ -184,33 +168,40 @@ def _normalizer(env):
 def clone(model, obs: np.ndarray, actions: np.ndarray, *, epochs: int = 10, batch_size: int = 256,
           lr: float = 1e-3, seed: int = 0, progress: bool | None = None) -> list[float]:
     """Fit ``model``'s policy to (obs, actions); returns the mean loss of every epoch."""
-    gen = np.random.default_rng(seed)
     policy = model.policy
     sac = hasattr(policy, "actor") and not hasattr(policy, "get_distribution")
     params = policy.actor.parameters() if sac else policy.parameters()
-    opt = th.optim.Adam(params, lr=lr)
-    x_all = th.as_tensor(obs, device=policy.device)
     if sac:  # SAC's actor squashes into [-1, 1], which SB3 then stretches onto the action box
         actions = np.clip(policy.scale_action(actions), -0.999, 0.999).astype(np.float32)
-    y_all = th.as_tensor(actions, device=policy.device)
+
+    def loss(x, y):
+        if sac:
+            return th.mean((policy.actor(x, deterministic=True) - y) ** 2)
+        return -policy.get_distribution(x).log_prob(y).mean()
+    return _fit(policy, params, obs, actions, loss, epochs=epochs, batch_size=batch_size, lr=lr, seed=seed,
+                what="BC: fitting the policy", progress=progress)
+
+
+def _fit(policy, params, x: np.ndarray, y: np.ndarray, loss, *, epochs: int, batch_size: int, lr: float, seed: int,
+         what: str, progress) -> list[float]:
+    """Adam on ``loss(x, y)`` over shuffled minibatches of ``params``; the mean loss of every epoch."""
+    gen = np.random.default_rng(seed)
+    opt = th.optim.Adam(params, lr=lr)
+    x_all, y_all = th.as_tensor(x, device=policy.device), th.as_tensor(y, device=policy.device)
     losses = []
     policy.set_training_mode(True)
-    with Progress(epochs, "BC: fitting the policy", enabled=progress) as bar:
+    with Progress(epochs, what, enabled=progress) as bar:
         for _ in range(epochs):
-            order = gen.permutation(len(obs))
+            order = gen.permutation(len(x))
             total = 0.0
-            for start in range(0, len(obs), batch_size):
+            for start in range(0, len(x), batch_size):
                 idx = th.as_tensor(order[start:start + batch_size], device=policy.device)
-                x, y = x_all[idx], y_all[idx]
-                if sac:
-                    loss = th.mean((policy.actor(x, deterministic=True) - y) ** 2)
-                else:
-                    loss = -policy.get_distribution(x).log_prob(y).mean()
+                value = loss(x_all[idx], y_all[idx])
                 opt.zero_grad()
-                loss.backward()
+                value.backward()
                 opt.step()
-                total += float(loss.detach()) * len(idx)
-            losses.append(total / len(obs))
+                total += float(value.detach()) * len(idx)
+            losses.append(total / len(x))
             bar.update()
     policy.set_training_mode(False)
     return losses
