@@ -496,10 +496,14 @@ class FormationGame:
         K = self.solve().gain_axis if gain is None else gain
         if dt is None:
             return np.linalg.eigvals(A - B.T @ K)
+        Phi, Gam = self.sampled_matrices(dt)
+        return np.linalg.eigvals(Phi - Gam @ K)
+
+    def sampled_matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(Φ (2N, 2N), Γ (2N, N))``: the team's ZOH step per axis, ``e+ = Φ e + Γ u``."""
         Phi, Gam = zoh_matrices(positive("dt", dt))
         N = self.n_players
-        Ad = np.kron(np.eye(N), Phi) - np.kron(np.eye(N), Gam) @ K
-        return np.linalg.eigvals(Ad)
+        return np.kron(np.eye(N), Phi), np.kron(np.eye(N), Gam)
 
     def stability(self, dt: float, *, gain: np.ndarray | None = None) -> dict:
         """Continuous and sampled stability margins of the receding-horizon loop (``gain``: as
