@@ -15,8 +15,8 @@ def reference_features(u_ref: np.ndarray, u_max: float) -> np.ndarray:
 
 
 def critic_dim(layout) -> int:
-    """Length of :func:`critic_features` for a state layout."""
-    return 2 * layout.n * layout.m + layout.k * (2 * layout.m + 2) + layout.m + layout.n
+    """Length of :func:`critic_features` for a state layout (of a zero state: one source of the layout)."""
+    return critic_features(np.zeros((1, layout.dim)), layout, 0).shape[1]
 
 
 def critic_features(states: np.ndarray, layout, leader: int) -> np.ndarray:

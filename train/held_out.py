@@ -70,9 +70,9 @@ class HeldOutEval(BaseCallback):
         self._t0 = time.perf_counter()
         if self.csv_path.exists():                  # a resume: continue the clock of the rows kept
             with self.csv_path.open(newline="") as fh:
-                rows = list(csv.DictReader(fh))
-            header = self.csv_path.read_text().split("\n", 1)[0].split(",")
-            self._timed = "wall_seconds" in header   # runs before the column: keep their header
+                reader = csv.DictReader(fh)
+                rows = list(reader)
+            self._timed = "wall_seconds" in (reader.fieldnames or [])   # runs before the column: keep their header
             if self._timed and rows:
                 self._offset = float(rows[-1]["wall_seconds"])
 

@@ -51,6 +51,7 @@ class TrainedPolicy(Policy):
         self.meta = json.loads(meta_path.read_text())
         self.model = {"ppo": PPO, "sac": SAC}[self.meta["algo"]].load(str(path), device="cpu")
         self.mode = self.meta["mode"]
+        self._bound = float(self.model.action_space.high.flat[0])     # its action box, in action units
         self._obs_rms, self._clip = None, 10.0
         if self.meta.get("normalize"):
             with path.with_name("vecnormalize.pkl").open("rb") as fh:
@@ -111,7 +112,7 @@ class TrainedPolicy(Policy):
         if self._critic_state:
             obs = np.concatenate([obs, critic_features(states, self.layout, self.scenario.formation.leader)], axis=1)
         act, _ = self.model.predict(self._normalize(obs), deterministic=True)
-        bound = float(self.model.action_space.high.flat[0])
+        bound = self._bound
         act = np.clip(np.asarray(act, dtype=float).reshape(B, N, m), -bound, bound)   # the model's action space
         if self.mode == "residual":
             u = np.clip(nominal + self.meta["residual_scale"] * act, -lim, lim)
