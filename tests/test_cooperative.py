@@ -143,19 +143,8 @@ def test_an_unstable_cooperative_loop_is_refused_with_its_name():
         CooperativeNSBPolicy(sc)
 
 
-def _script():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "scripts" / "price_of_anarchy.py"
-    spec = importlib.util.spec_from_file_location("price_of_anarchy", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_the_price_of_anarchy_table_pairs_the_seeds_of_each_scenario(tmp_path):
-    mod = _script()
+def test_the_price_of_anarchy_table_pairs_the_seeds_of_each_scenario(tmp_path, script):
+    mod = script("price_of_anarchy")
     sid = "Formation-Free-v0"
 
     def row(policy, seed, cost, hit=0):

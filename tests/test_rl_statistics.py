@@ -1,8 +1,5 @@
 """The statistics of scripts/free_stats.py: rliable's IQM and stratified bootstrap, wired right."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -10,18 +7,10 @@ pytest.importorskip("rliable")
 import scipy.stats  # noqa: E402
 
 
-def _script():
-    path = Path(__file__).resolve().parents[1] / "scripts" / "free_stats.py"
-    spec = importlib.util.spec_from_file_location("free_stats", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_the_iqm_is_the_25_percent_trimmed_mean_of_every_run_episode_pair_and_its_interval_holds_it():
+def test_the_iqm_is_the_25_percent_trimmed_mean_of_every_run_episode_pair_and_its_interval_holds_it(script):
     from rliable import metrics
 
-    mod = _script()
+    mod = script("free_stats")
     np.random.seed(0)  # noqa: NPY002 - rliable draws its bootstrap from numpy's global generator
     scores = np.random.default_rng(1).lognormal(size=(5, 20))
     point, low, high = mod._interval(scores, metrics.aggregate_iqm)
@@ -29,8 +18,8 @@ def test_the_iqm_is_the_25_percent_trimmed_mean_of_every_run_episode_pair_and_it
     assert low < point < high
 
 
-def test_a_constant_score_has_a_degenerate_interval_and_runs_are_resampled_within_episodes():
-    mod = _script()
+def test_a_constant_score_has_a_degenerate_interval_and_runs_are_resampled_within_episodes(script):
+    mod = script("free_stats")
     np.random.seed(0)  # noqa: NPY002 - rliable draws its bootstrap from numpy's global generator
     flat = np.full((5, 20), 3.0)
     assert mod._interval(flat, np.mean) == pytest.approx((3.0, 3.0, 3.0))
