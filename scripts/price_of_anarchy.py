@@ -90,11 +90,9 @@ def open_loop_line(scenario: str = "Formation-Free-v0") -> str:
     from formation_env.control.cooperative import open_loop_price_of_anarchy
 
     sc = fe.get_scenario(scenario)
-    horizon = fe.NASH_NSB_PRESETS[sc.reference_policy].horizon
-    game = fe.FormationGame(sc.formation, horizon, leader_weight=sc.leader_weight,
-                            leader_terminal_weight=sc.leader_terminal_weight, control_weight=sc.control_weight)
+    game = fe.make_policy(sc.reference_policy, sc).game          # the reference's own game
     worst, _ = open_loop_price_of_anarchy(game)
-    return (f"One game, open loop over its {horizon:g} s horizon, on the thesis's team (`{sc.formation.name}`): "
+    return (f"One game, open loop over its {game.horizon:g} s horizon, on the thesis's team (`{sc.formation.name}`): "
             f"the worst ratio over every initial error is {worst:.4f} "
             f"(`formation_env.control.cooperative.open_loop_price_of_anarchy`).")
 

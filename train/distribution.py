@@ -122,9 +122,13 @@ def table(training: str = "Formation-RandomObstacles-v0") -> str:
 
 
 def main(argv=None) -> int:
-    args = sys.argv[1:] if argv is None else argv
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m train.distribution", description=__doc__.splitlines()[0])
+    ap.add_argument("training", nargs="?", default="Formation-RandomObstacles-v0", help="the training scenario's ID")
+    args = ap.parse_args(argv)
     try:
-        print(table(*args[:1]))
+        print(table(args.training))
     except fe.FormationEnvError as exc:
         print(f"train.distribution: {exc}", file=sys.stderr)
         return 2
