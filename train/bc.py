@@ -38,7 +38,7 @@ class Demonstrations:
     actions: np.ndarray
     returns: np.ndarray
     complete: np.ndarray
-    raw_obs: np.ndarray | None = None
+    raw_obs: np.ndarray
 
 
 #: a return-to-go is whole when the steps after the collection weigh less than this
@@ -90,10 +90,9 @@ def demonstrate(env, samples: int, *, gamma: float = 0.99, progress: bool | None
         ret[t], ended[t] = g, seen
     left = len(rew) - np.arange(len(rew))[:, None]
     complete = ended | (gamma ** left < TAIL)
-    keep = slice(0, samples)
-    x = _frozen(env, xs.reshape(-1, xs.shape[-1]))
-    return Demonstrations(x[keep], ys.reshape(-1, ys.shape[-1])[keep], ret.reshape(-1)[keep].astype(np.float32),
-                          complete.reshape(-1)[keep], raw_obs=xs.reshape(-1, xs.shape[-1])[keep])
+    raw = xs.reshape(-1, xs.shape[-1])[:samples]
+    return Demonstrations(_frozen(env, raw), ys.reshape(-1, ys.shape[-1])[:samples],
+                          ret.reshape(-1)[:samples].astype(np.float32), complete.reshape(-1)[:samples], raw)
 
 
 def learner_states(env, model, samples: int, *, progress: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
