@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import formation_env as fe
 from baselines import CBFParams, CBFSafetyFilter, ConsensusAPFPolicy, NashCBFPolicy
@@ -82,28 +84,101 @@ def test_cbf_meets_every_barrier_it_keeps():
     np.testing.assert_allclose(far[0], 0.1 * u_nom, atol=1e-8)
 
 
-def test_cbf_returns_a_nominal_that_meets_every_barrier_as_the_qp_would():
-    """No QP where the nominal is feasible: the same command OSQP finds, to its tolerance."""
+def _static_state(x=11.0, seed=None):
     sc = fe.get_scenario("Formation-StaticObstacle-v0")
-    filt = CBFSafetyFilter(sc)
-    p = sc.formation.offsets + np.array([11.0, 0.0])
+    p = sc.formation.offsets + np.array([x, 0.0])
+    if seed is not None:
+        p = p + np.random.default_rng(seed).normal(scale=0.3, size=p.shape)
     v = np.tile([1.0, 0.0], (10, 1))
     ob = [np.array([[15.0, -0.3]]), np.zeros((1, 2)), np.array([1.5]), np.array([True])]
+    return sc, p, v, ob
+
+
+def test_cbf_returns_a_nominal_that_meets_every_barrier_as_the_qp_would():
+    """No QP where the nominal is feasible: the QP, solved anyway, returns that nominal."""
+    sc, p, v, ob = _static_state()
+    filt = CBFSafetyFilter(sc)
     u_nom = np.tile([-0.5, 0.2], (10, 1))                   # braking, off to one side: meets them all
     i, j, n, b = filt._barrier_arrays(p, v, *ob)
     assert b.size > 0                                        # barriers there, none binding
     u, slack = filt.filter(p, v, *ob, u_nom)
-    assert u is not None and slack == 0.0
+    assert slack == 0.0
     np.testing.assert_array_equal(u, u_nom)
-    G = np.zeros((b.size, 20))
-    for r in range(b.size):
-        G[r, 2 * i[r]:2 * i[r] + 2] = -n[r]
-        if j[r] < 0:
-            G[r, 2 * (-j[r] - 1):2 * (-j[r] - 1) + 2] = n[r]
-    import scipy.sparse as sparse
+    x, slack = filt._project(i, j, n, b, u_nom)
+    assert slack == 0.0
+    np.testing.assert_allclose(x, u_nom, atol=1e-12)
 
-    x = filt._solve(sparse.identity(20, format="csc"), -u_nom.ravel(), G, -b, np.full(20, sc.u_max))
-    np.testing.assert_allclose(x.reshape(10, 2), u_nom, atol=1e-7)
+
+def test_cbf_qp_is_the_closed_form_projection_onto_one_half_plane():
+    """One vehicle, one binding barrier, the box inactive: ``a = a_nom + (b - n^T a_nom) n``."""
+    filt = CBFSafetyFilter(fe.get_scenario("Formation-Free-v0"))
+    n = np.array([[0.6, -0.8]])
+    a_nom = np.array([[0.3, 0.4]])
+    u, slack = filt._project(np.array([0]), np.array([0]), n, np.array([1.0]), a_nom)
+    np.testing.assert_allclose(u[0], a_nom[0] + (1.0 - n[0] @ a_nom[0]) * n[0], atol=1e-13)
+    assert slack == 0.0
+
+
+def test_cbf_slack_qp_has_its_closed_form_when_the_box_cannot_meet_a_barrier():
+    """``n = e_x``, ``b = 2 u_max``: the box holds ``a_x = u_max``, the slack takes the rest."""
+    sc = fe.get_scenario("Formation-Free-v0")
+    filt = CBFSafetyFilter(sc)
+    lim = sc.u_max
+    u, slack = filt._project(np.array([0]), np.array([0]), np.array([[1.0, 0.0]]), np.array([2 * lim]),
+                             np.array([[0.0, 0.5]]))
+    np.testing.assert_allclose(u[0], [lim, 0.5], atol=1e-12)
+    assert slack == pytest.approx(lim, abs=1e-9)
+
+
+def _kkt_residual(filt, i, j, n, b, a_nom, u, tol=1e-9):
+    """Largest KKT residual of ``u``: feasibility, and stationarity with multipliers >= 0 found
+    by NNLS on the constraints active at ``u`` (an optimality certificate independent of DAQP)."""
+    from scipy.optimize import nnls
+
+    (N, m), lim = a_nom.shape, filt.scenario.u_max
+    A = np.zeros((b.size, N * m))
+    for r in range(b.size):
+        A[r, m * i[r]:m * i[r] + m] = n[r]
+        if j[r] < 0:
+            A[r, m * (-j[r] - 1):m * (-j[r] - 1) + m] = -n[r]
+    x = u.ravel()
+    infeasible = max(np.max(b - A @ x, initial=0.0), np.max(np.abs(x) - lim, initial=0.0))
+    active = [A[r] for r in np.flatnonzero(A @ x - b <= tol)]                 # grad of A x >= b
+    active += [-np.eye(N * m)[k] * np.sign(x[k]) for k in np.flatnonzero(np.abs(x) >= lim - tol)]
+    if not active:
+        return max(infeasible, np.abs(x - a_nom.ravel()).max())
+    _, stationarity = nnls(np.array(active).T, x - a_nom.ravel())           # x - a_nom = sum lam_k g_k
+    return max(infeasible, stationarity)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), x=st.floats(11.5, 14.0), push=st.floats(0.5, 5.0))
+def test_cbf_qp_solution_meets_the_kkt_conditions(seed, x, push):
+    """Teams jostled near the obstacle, driven at it: DAQP's answer is the QP's optimum."""
+    sc, p, v, ob = _static_state(x, seed)
+    filt = CBFSafetyFilter(sc)
+    u_nom = np.tile([push, 0.0], (10, 1)) + np.random.default_rng(seed).normal(size=(10, 2))
+    i, j, n, b = filt._barrier_arrays(p, v, *ob)
+    u, slack = filt.filter(p, v, *ob, u_nom)
+    if slack == 0.0:
+        assert _kkt_residual(filt, i, j, n, b, np.clip(u_nom, -sc.u_max, sc.u_max), u) < 1e-8
+
+
+def test_cbf_rows_of_a_batch_equal_the_rows_alone():
+    sc, p, v, ob = _static_state(12.5)
+    filt = CBFSafetyFilter(sc)
+    rng = np.random.default_rng(0)
+    P = p + rng.normal(scale=0.3, size=(6, *p.shape))
+    V = v + rng.normal(scale=0.5, size=(6, *v.shape))
+    U = rng.normal(scale=3.0, size=(6, *p.shape))
+    obs = [np.repeat(o[None], 6, axis=0) for o in ob]
+    obs[3][2] = False                                      # one row without its obstacle
+    u, slack = filt.filter_rows(P, V, *obs, U)
+    for r in range(6):
+        ur, sr = filt.filter(P[r], V[r], *(o[r] for o in obs), U[r])
+        np.testing.assert_array_equal(u[r], ur)
+        assert slack[r] == sr
+    assert np.any(np.abs(u - np.clip(U, -sc.u_max, sc.u_max)) > 1e-3)      # the filter acted
 
 
 def test_cbf_stops_a_vehicle_short_of_an_obstacle_it_is_driven_into():

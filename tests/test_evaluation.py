@@ -188,12 +188,12 @@ def test_a_policy_that_cannot_be_built_fails_before_any_episode(tmp_path, capsys
 
     real = builtins.__import__
 
-    def no_qpsolvers(name, *args, **kwargs):      # the base install: no baselines extra
-        if name == "qpsolvers":
-            raise ImportError("No module named 'qpsolvers'")
+    def no_daqp(name, *args, **kwargs):      # the base install: no baselines extra
+        if name == "daqp":
+            raise ImportError("No module named 'daqp'")
         return real(name, *args, **kwargs)
 
-    monkeypatch.setattr(builtins, "__import__", no_qpsolvers)
+    monkeypatch.setattr(builtins, "__import__", no_daqp)
     assert main(["evaluate", "--policies", "zero", "nash-cbf", "--scenarios", TINY[0], "--seeds", "2",
                  "--out", str(tmp_path), "--no-figures"]) == 2
     err = capsys.readouterr().err

@@ -92,7 +92,7 @@ def test_an_unstable_sampled_loop_is_refused_unless_asked_for(change, radius):
     with pytest.raises(fe.UnstableSamplingError, match=rf"spectral radius {radius}.*stable for dt below"):
         fe.NashNSBBCPolicy(sc)
     with pytest.raises(fe.UnstableSamplingError):
-        fe.make_policy("nash-cbf", sc) if importlib.util.find_spec("qpsolvers") else fe.make_policy("nash", sc)
+        fe.make_policy("nash-cbf", sc) if importlib.util.find_spec("daqp") else fe.make_policy("nash", sc)
     pol = fe.NashNSBBCPolicy(sc, params=fe.NashNSBParams(allow_unstable=True, avoid="none"))  # the opt-out
     game = pol.game
     best = game.largest_stable_dt(sc.dt)

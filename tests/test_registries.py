@@ -131,7 +131,7 @@ def test_environments_are_handed_their_reference():
     _, infos = pz.reset(seed=0)
     np.testing.assert_array_equal(infos["vehicle_0"]["reference_action"],
                                   fe.make_policy("nash-nsb-leader-3r", sc)(pz.state())[0])   # the scenario's preset
-    pytest.importorskip("qpsolvers")
+    pytest.importorskip("daqp")
     env = gym.make(sid, action_mode="residual", reference="nash-cbf")
     obs, info = env.reset(seed=0)
     cbf = fe.make_policy("nash-cbf", sc)

@@ -363,7 +363,7 @@ def test_set_attr_sets_every_sub_env_or_refuses():
 
 
 def test_residual_mode_wraps_any_reference():
-    pytest.importorskip("qpsolvers")
+    pytest.importorskip("daqp")
     env = FormationSB3VecEnv("Formation-MovingObstacle-v0", 1, mode="residual", reference="nash-cbf")
     assert env.reference.name == "nash-cbf" and env.reference_avoid is None
     env.reset()
