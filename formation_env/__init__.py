@@ -9,8 +9,8 @@
 >>> env = gym.make("Formation-MovingObstacle-v0")                          # Gymnasium
 
 Layers (each imports only those above it in this list): :mod:`.compiled` (numba kernels on
-plain arrays, the twins of the control layer's laws: one step of the reference, a whole
-episode; it imports nothing else of the package), :mod:`.sim` (physics, the task,
+plain arrays, the twins of the control layer's laws and of the core's per-step costs: one
+step of the reference, a whole episode; it imports nothing else of the package), :mod:`.sim` (physics, the task,
 the batched core), :mod:`.scenarios` (the scenario registry), :mod:`.control` (the policy
 interface and registry, the game, NSB, the reference controller), :mod:`.envs` (the step
 pipeline and the front ends), :mod:`.suite` (evaluation and figures), :mod:`.cli`.

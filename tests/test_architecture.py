@@ -1,4 +1,4 @@
-"""The layout's rules, checked on the import graph: compiled, sim <- scenarios <- control <- envs <- suite <- cli.
+"""The layout's rules, checked on the import graph: compiled <- sim <- scenarios <- control <- envs <- suite <- cli.
 
 Every ``import`` and ``from ... import`` statement of every module of ``formation_env`` is
 read from its syntax tree (lazy imports inside functions included), resolved to a module
@@ -16,9 +16,9 @@ PKG = Path(__file__).resolve().parents[1] / "formation_env"
 
 #: what each layer may import from the package (besides the shared errors, checks and progress bar)
 ALLOWED = {
-    "sim": {"sim"},
+    "sim": {"sim", "compiled"},                  # the core's per-step costs and distances
     "scenarios": {"sim", "scenarios"},
-    "compiled": {"compiled"},                     # kernels on plain arrays: the controllers call them
+    "compiled": {"compiled"},                     # kernels on plain arrays: the core and the controllers call them
     "control": {"sim", "scenarios", "compiled", "control"},  # a policy may be built from a registered ID
     "envs": {"sim", "scenarios", "control", "compiled", "envs"},
     "suite": {"sim", "scenarios", "control", "compiled", "envs", "suite"},

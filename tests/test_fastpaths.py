@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 
 import formation_env as fe
+from formation_env.compiled import costs as kernels
+from formation_env.compiled import jit
 from formation_env.sim import fastpaths
 from formation_env.sim.core import BatchCore
 
@@ -48,7 +50,7 @@ def test_core_clearances_agree_across_the_pairwise_switch():
     small.reset(seeds=seeds)
     large.reset(seeds=seeds + [99])
     assert small.geometry().veh_dist is not None and large.geometry().veh_dist is None
-    np.testing.assert_allclose(small.clearances()[1], large.clearances()[1][:-1], rtol=1e-13)
+    np.testing.assert_array_equal(small.clearances()[1], large.clearances()[1][:-1])
     np.testing.assert_array_equal(small.clearances()[0], large.clearances()[0][:-1])
 
 
@@ -64,3 +66,49 @@ def test_one_row_tables_equal_the_batched_path():
         two.step(np.repeat(u, 2, axis=0))
     np.testing.assert_array_equal(one.state()[0], two.state()[0])
     np.testing.assert_array_equal(one.surfaces()[0], two.surfaces()[0])
+
+
+# the row-by-row kernels (formation_env/compiled/costs.py), compiled and as the plain Python they are
+KERNEL_RUNS = [pytest.param(False, id="python"),
+               pytest.param(True, id="compiled", marks=pytest.mark.skipif(not jit.JIT, reason="numba off"))]
+
+
+def _kernel(fn, compiled):
+    return fn if compiled else getattr(fn, "py_func", fn)
+
+
+@pytest.mark.parametrize("compiled", KERNEL_RUNS)
+@pytest.mark.parametrize("formation", [fe.triangle(4, 1.0), fe.line(3, 1.0), fe.grid(3, 4, 1.0), fe.line(1, 1.0)],
+                         ids=["triangle", "line", "grid", "single"])
+def test_player_cost_kernel_equals_the_edge_by_edge_sum_and_the_array_code(compiled, formation):
+    f = formation
+    rows = fastpaths.EdgeRows(f.edges, f.running_weights, f.leader, 5.0, f.n_vehicles)
+    err = np.random.default_rng(len(f.edges)).normal(size=(70, f.n_vehicles, 2 * f.dim))
+    got = np.empty((70, f.n_vehicles)), np.empty((70, f.n_vehicles))
+    _kernel(kernels.player_costs, compiled)(err, rows.heads, rows.tails, rows.leader, rows.lam, rows.incident, *got)
+    for a, b, c in zip(got, rows.costs_plain(err), rows.costs_arrays(err), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(a, c, rtol=1e-13, atol=1e-13)
+    one = np.empty((1, f.n_vehicles)), np.empty((1, f.n_vehicles))
+    _kernel(kernels.player_costs, compiled)(err[5:6], rows.heads, rows.tails, rows.leader, rows.lam, rows.incident,
+                                            *one)
+    for a, b in zip(one, got, strict=True):
+        np.testing.assert_array_equal(a[0], b[5])          # a row alone: the same bits
+
+
+@pytest.mark.parametrize("compiled", KERNEL_RUNS)
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_nearest_vehicle_kernel_equals_the_array_code_bit_for_bit(compiled, m):
+    p = np.random.default_rng(m).normal(size=(40, 9, m))
+    p[3, 4] = p[3, 7]                                      # two vehicles on the same spot
+    out = np.empty((40, 9))
+    _kernel(kernels.nearest_vehicle_distance, compiled)(p, out)
+    np.testing.assert_array_equal(out, fastpaths.nearest_vehicle_distance_arrays(p))
+    np.testing.assert_allclose(out, fastpaths.nearest_vehicle_distance_plain(p), rtol=1e-13)
+    assert out[3, 4] == 0.0
+
+
+def test_the_core_takes_the_kernels_exactly_where_numba_compiles():
+    assert (fastpaths.compiled_kernels() is kernels) == jit.JIT
+    if not jit.JIT:
+        assert fastpaths.compiled_kernels() is None

@@ -11,7 +11,10 @@ Each kernel mirrors an array function of :mod:`formation_env.control` or
 * :mod:`.reference`: one step of the reference's law (Nash product, the obstacle layer,
   saturation) for a row and for a batch: what ``NashNSBBCPolicy.act`` calls;
 * :mod:`.rollout`: the episode loop (that step, the memory, the recorded arrays, the
-  running costs, the dynamics).
+  running costs, the dynamics);
+* :mod:`.costs`: the players' running costs and the nearest-vehicle distances of a batch,
+  row by row: what the batched core's steps call (:mod:`formation_env.sim.fastpaths`), and the
+  episode loop's costs.
 
 The kernels import nothing else of the package (settings come as arrays: the plan's
 :meth:`~formation_env.control.policy.RolloutPlan.settings`), so the controllers, one layer

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .costs import edge_terms
 from .jit import announce_compile, jit
 from .reference import policy_row
 
@@ -94,13 +95,7 @@ def _episodes(p0, v0, p_tab, v_tab, a_tab, obs_p, obs_v, present, d, gain, t, dt
                 for c in range(m):
                     err[i, c] = p[i, c] - pd[i, c]
                     err[i, m + c] = v[i, c] - vd[i, c]
-            for r in range(q + 2):
-                s = 0.0
-                if r != q:
-                    for c in range(2 * m):
-                        x = err[heads[r], c] - err[tails[r], c] if r < q else err[leader, c]
-                        s = x * x if c == 0 else s + x * x
-                per[r] = s * lam[r]
+            edge_terms(err, heads, tails, leader, lam, per)
             for i in range(N):
                 formation = per[incident[i, 0]] if deg > 0 else 0.0
                 for j in range(1, deg):

@@ -19,6 +19,22 @@ EDGE_PRODUCT_MAX_ROWS = 64
 #: the vehicle distances come with the geometry (a (B, N, N - 1) array) up to this many vehicles in a batch
 PAIRWISE_MAX_VEHICLES = 512
 
+_compiled = None
+
+
+def compiled_kernels():
+    """:mod:`formation_env.compiled.costs` where numba compiles it, else None (the array code runs).
+
+    Imported on the first step, not with the package: importing numba takes most of a second.
+    Under ``NUMBA_DISABLE_JIT`` the kernels would run as plain Python loops, far slower than the
+    array code, so the array code runs there too.
+    """
+    global _compiled
+    if _compiled is None:
+        from ..compiled import costs, jit
+        _compiled = costs if jit.JIT else False
+    return _compiled or None
+
 
 class EdgeRows:
     """Per-player running cost ``e^T G_i e`` of a formation graph, without forming G_i.
@@ -50,7 +66,22 @@ class EdgeRows:
         self.leader = leader
 
     def costs(self, err: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(formation (B, N), tracking (B, N))`` of errors ``err`` (B, N, 2m)."""
+        """``(formation (B, N), tracking (B, N))`` of errors ``err`` (B, N, 2m).
+
+        Compiled row by row where numba is there (:func:`compiled_kernels`), else
+        :meth:`costs_arrays`; they agree to rounding, and each is the same for a row whatever
+        the batch size.
+        """
+        k = compiled_kernels()
+        if k is None:
+            return self.costs_arrays(err)
+        formation, tracking = np.empty(err.shape[:2]), np.empty(err.shape[:2])
+        k.player_costs(np.ascontiguousarray(err), self.heads, self.tails, self.leader, self.lam, self.incident,
+                       formation, tracking)
+        return formation, tracking
+
+    def costs_arrays(self, err: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`costs` as array code (without numba)."""
         if err.shape[0] <= EDGE_PRODUCT_MAX_ROWS:
             dq = self.rows_T @ err                                                   # exact: ±1/0 entries
         else:
@@ -91,8 +122,20 @@ def ordered_sum(x: np.ndarray) -> np.ndarray:
 def nearest_vehicle_distance(p: np.ndarray) -> np.ndarray:
     """Centre distance of every vehicle to its nearest other vehicle, (B, N), for large batches.
 
-    One vehicle at a time keeps the temporaries at (B, N) instead of (B, N, N).
+    Compiled row by row where numba is there, else :func:`nearest_vehicle_distance_arrays`: the
+    same values bit for bit (the same squares and sums, one root of the minimum).
     """
+    k = compiled_kernels()
+    if k is None:
+        return nearest_vehicle_distance_arrays(p)
+    out = np.empty(p.shape[:2])
+    k.nearest_vehicle_distance(np.ascontiguousarray(p), out)
+    return out
+
+
+def nearest_vehicle_distance_arrays(p: np.ndarray) -> np.ndarray:
+    """:func:`nearest_vehicle_distance` as array code: one vehicle at a time keeps the temporaries
+    at (B, N) instead of (B, N, N)."""
     B, N, m = p.shape
     x = [p[:, :, a] for a in range(m)]
     best = np.full((B, N), np.inf)
