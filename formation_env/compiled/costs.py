@@ -20,13 +20,21 @@ def edge_terms(err, heads, tails, leader, lam, per):
     Squares are summed in axis order (the episode loop's costs are these too)."""
     q = lam.shape[0] - 2
     n = err.shape[1]
-    for r in range(q + 2):
-        s = 0.0
-        if r != q:
-            for c in range(n):
-                x = err[heads[r], c] - err[tails[r], c] if r < q else err[leader, c]
-                s = x * x if c == 0 else s + x * x
+    for r in range(q):
+        h, t = heads[r], tails[r]
+        x = err[h, 0] - err[t, 0]
+        s = x * x
+        for c in range(1, n):
+            x = err[h, c] - err[t, c]
+            s = s + x * x
         per[r] = s * lam[r]
+    per[q] = 0.0 * lam[q]
+    x = err[leader, 0]
+    s = x * x
+    for c in range(1, n):
+        x = err[leader, c]
+        s = s + x * x
+    per[q + 1] = s * lam[q + 1]
 
 
 @jit
