@@ -38,6 +38,17 @@ def edge_terms(err, heads, tails, leader, lam, per):
 
 
 @jit
+def formation_term(per, incident, i):
+    """Player i's formation cost rate: its incident edges' terms ``per`` summed in ``incident``'s
+    order (the row's last entry, its tracking row, left out)."""
+    deg = incident.shape[1] - 1
+    f = per[incident[i, 0]] if deg > 0 else 0.0
+    for j in range(1, deg):
+        f = f + per[incident[i, j]]
+    return f
+
+
+@jit
 def player_costs(err, heads, tails, leader, lam, incident, formation, tracking):
     """Every row's ``formation`` and ``tracking`` cost rates (B, N), filled in, from errors (B, N, 2m).
 
@@ -50,10 +61,7 @@ def player_costs(err, heads, tails, leader, lam, incident, formation, tracking):
     for b in range(B):
         edge_terms(err[b], heads, tails, leader, lam, per)
         for i in range(N):
-            f = per[incident[i, 0]] if deg > 0 else 0.0
-            for j in range(1, deg):
-                f = f + per[incident[i, j]]
-            formation[b, i] = f
+            formation[b, i] = formation_term(per, incident, i)
             tracking[b, i] = per[incident[i, deg]]
 
 

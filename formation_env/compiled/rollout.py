@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .costs import edge_terms
+from .costs import edge_terms, formation_term
 from .jit import announce_compile, jit
 from .reference import policy_row
 
@@ -97,9 +97,7 @@ def _episodes(p0, v0, p_tab, v_tab, a_tab, obs_p, obs_v, present, d, gain, t, dt
                     err[i, m + c] = v[i, c] - vd[i, c]
             edge_terms(err, heads, tails, leader, lam, per)
             for i in range(N):
-                formation = per[incident[i, 0]] if deg > 0 else 0.0
-                for j in range(1, deg):
-                    formation = formation + per[incident[i, j]]
+                formation = formation_term(per, incident, i)
                 control = u[i, 0] * u[i, 0]
                 for c in range(1, m):
                     control = control + u[i, c] * u[i, c]
