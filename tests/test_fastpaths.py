@@ -1,11 +1,12 @@
 """Each fast path of the core against its plain version, on both sides of every switch."""
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
 import formation_env as fe
 from formation_env.compiled import costs as kernels
-from formation_env.compiled import jit
+from formation_env.compiled import jit, layout
 from formation_env.sim import fastpaths
 from formation_env.sim.core import BatchCore
 
@@ -108,7 +109,70 @@ def test_nearest_vehicle_kernel_equals_the_array_code_bit_for_bit(compiled, m):
     assert out[3, 4] == 0.0
 
 
+@pytest.mark.parametrize("compiled", KERNEL_RUNS)
+@pytest.mark.parametrize(("m", "K"), [(1, 2), (2, 0), (2, 3), (3, 1)])
+def test_relative_kernel_equals_the_array_code_and_the_gather_path(compiled, m, K):
+    rng = np.random.default_rng(10 * m + K)
+    B, N = 30, 7
+    p, v, p_d, v_d = (rng.normal(size=(B, N, m)) for _ in range(4))
+    obs_p = rng.normal(size=(B, K, m))
+    p_d[2, 3] = p[2, 3]                                    # a vehicle on its slot: distance 0
+    out = np.empty((B, N, 2 * m)), np.empty((B, N, K, m)), np.empty((B, N, K)), np.empty((B, N))
+    _kernel(layout.relative_rows, compiled)(p, v, p_d, v_d, obs_p, *out)
+    for a, b in zip(out, fastpaths.relative_arrays(p, v, p_d, v_d, obs_p), strict=True):
+        np.testing.assert_array_equal(a, b)
+    # the small-batch geometry (one gather of vehicles, obstacles and slots) has the same values
+    g = fe.sim.geometry.geometry(p, v, p_d, v_d, obs_p, vehicle_distances=True)
+    for a, b in zip(out, (g.err, g.obs_rel, g.obs_dist, g.slot_dist), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert out[3][2, 3] == 0.0
+    np.testing.assert_allclose(out[2], np.linalg.norm(obs_p[:, None] - p[:, :, None], axis=-1), rtol=1e-15)
+
+
+@pytest.mark.parametrize("compiled", KERNEL_RUNS)
+@pytest.mark.parametrize(("n", "m", "k"), [(10, 2, 1), (3, 3, 2), (4, 2, 0), (1, 1, 3)])
+def test_pack_kernel_equals_the_layouts_pack(compiled, n, m, k):
+    rng = np.random.default_rng(n + m + k)
+    B = 11
+    lay = fe.StateLayout(n, m, k)
+    parts = dict(p=rng.normal(size=(B, n, m)), v=rng.normal(size=(B, n, m)), p_d=rng.normal(size=(B, n, m)),
+                 v_d=rng.normal(size=(B, n, m)), a_ref=rng.normal(size=(B, m)), obs_p=rng.normal(size=(B, k, m)),
+                 obs_v=rng.normal(size=(B, k, m)), obs_r=rng.uniform(0.1, 1, (B, k)),
+                 obs_present=rng.integers(0, 2, (B, k)).astype(bool), t=rng.uniform(size=B))
+    out = np.full((B, lay.dim), np.nan)
+    _kernel(layout.pack_rows, compiled)(*parts.values(), out)
+    want = lay.pack(**parts)
+    np.testing.assert_array_equal(out, want)
+    np.testing.assert_array_equal(lay.unpack(out)["obs_present"], parts["obs_present"])
+
+
 def test_the_core_takes_the_kernels_exactly_where_numba_compiles():
-    assert (fastpaths.compiled_kernels() is kernels) == jit.JIT
-    if not jit.JIT:
-        assert fastpaths.compiled_kernels() is None
+    k = fastpaths.compiled_kernels()
+    assert (k is not None) == jit.JIT
+    if k is not None:
+        assert (k.costs, k.layout) == (kernels, layout)
+
+
+@pytest.mark.skipif(not jit.JIT, reason="numba off: the array code is all there is")
+@pytest.mark.parametrize("B", [3, 200])
+def test_vector_env_steps_are_the_same_bits_with_the_kernels_and_the_array_code(monkeypatch, B):
+    """The whole step (states, rewards, every info) by the kernels and by the array code."""
+    def run(kernels_on):
+        monkeypatch.setattr(fastpaths, "_compiled", None if kernels_on else False)
+        env = gym.make_vec("Formation-RandomObstacles-v0", num_envs=B, vectorization_mode="vector_entry_point",
+                           reference_info=True)
+        out = [env.reset(seed=4)]
+        rng = np.random.default_rng(0)
+        for _ in range(30):
+            out.append(env.step(rng.uniform(-2, 2, (B, 10, 2))))
+        env.close()
+        return out
+
+    for a, b in zip(run(True), run(False), strict=True):
+        for x, y in zip(a, b, strict=True):
+            if isinstance(x, dict):
+                assert x.keys() == y.keys()
+                for key in x:
+                    np.testing.assert_array_equal(x[key], y[key], err_msg=key)
+            else:
+                np.testing.assert_array_equal(x, y)

@@ -22,8 +22,8 @@ from .._validate import fits_in_memory, integer, real_array, seed_value
 from ..errors import ArgumentTypeError, InvalidArgumentError, ShapeError
 from . import obstacles as obstacle_arrays
 from .dynamics import step as zoh_step
-from .fastpaths import PAIRWISE_MAX_VEHICLES, EdgeRows, nearest_vehicle_distance
-from .geometry import Geometry, geometry, norm, surface_distances
+from .fastpaths import PAIRWISE_MAX_VEHICLES, EdgeRows, nearest_vehicle_distance, pack_states
+from .geometry import Geometry, geometry, surface_distances
 from .scenario import Scenario, full_repr
 from .state import StateLayout
 
@@ -219,7 +219,7 @@ class BatchCore:
         """The global state of every row, (B, state_dim) float64 (see :mod:`formation_env.sim.state`)."""
         p_d, v_d, a_ref = self.desired()
         op, ov, pres = self.obstacles()
-        return self.layout.pack(self.p, self.v, p_d, v_d, a_ref, op, ov, self.obs_radius, pres, self.t)
+        return pack_states(self.layout, self.p, self.v, p_d, v_d, a_ref, op, ov, self.obs_radius, pres, self.t)
 
     def check_action(self, u, name: str = "action") -> np.ndarray:
         """Validated accelerations (B, N, m) float64: right shape, finite, within ±u_max."""
@@ -277,8 +277,7 @@ class BatchCore:
 
     def slot_errors(self) -> np.ndarray:
         """Distance of every vehicle from its desired slot [m], (B, N)."""
-        g = self.geometry()
-        return norm(g.pos_err) if g.slot_dist is None else g.slot_dist
+        return self.geometry().slot_dist
 
 
 def _same(a, b) -> bool:

@@ -12,6 +12,8 @@ Shapes: B rows, N vehicles, m axes; a formation graph of q edges.
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
 
 #: batches up to this many rows take the edge differences as one product with a ±1/0 matrix
@@ -23,16 +25,18 @@ _compiled = None
 
 
 def compiled_kernels():
-    """:mod:`formation_env.compiled.costs` where numba compiles it, else None (the array code runs).
+    """The core's kernels where numba compiles them, else None (the array code runs).
 
-    Imported on the first step, not with the package: importing numba takes most of a second.
-    Under ``NUMBA_DISABLE_JIT`` the kernels would run as plain Python loops, far slower than the
-    array code, so the array code runs there too.
+    A namespace of :mod:`formation_env.compiled.costs` (``.costs``) and
+    :mod:`formation_env.compiled.layout` (``.layout``). Imported on the first step, not with the
+    package: importing numba takes most of a second. Under ``NUMBA_DISABLE_JIT`` the kernels
+    would run as plain Python loops, far slower than the array code, so the array code runs
+    there too.
     """
     global _compiled
     if _compiled is None:
-        from ..compiled import costs, jit
-        _compiled = costs if jit.JIT else False
+        from ..compiled import costs, jit, layout
+        _compiled = types.SimpleNamespace(costs=costs, layout=layout) if jit.JIT else False
     return _compiled or None
 
 
@@ -76,7 +80,7 @@ class EdgeRows:
         if k is None:
             return self.costs_arrays(err)
         formation, tracking = np.empty(err.shape[:2]), np.empty(err.shape[:2])
-        k.player_costs(np.ascontiguousarray(err), self.heads, self.tails, self.leader, self.lam, self.incident,
+        k.costs.player_costs(np.ascontiguousarray(err), self.heads, self.tails, self.leader, self.lam, self.incident,
                        formation, tracking)
         return formation, tracking
 
@@ -129,7 +133,7 @@ def nearest_vehicle_distance(p: np.ndarray) -> np.ndarray:
     if k is None:
         return nearest_vehicle_distance_arrays(p)
     out = np.empty(p.shape[:2])
-    k.nearest_vehicle_distance(np.ascontiguousarray(p), out)
+    k.costs.nearest_vehicle_distance(np.ascontiguousarray(p), out)
     return out
 
 
@@ -151,3 +155,48 @@ def nearest_vehicle_distance_plain(p: np.ndarray) -> np.ndarray:
     d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)
     d[:, np.arange(p.shape[1]), np.arange(p.shape[1])] = np.inf
     return d.min(axis=2)
+
+
+def relative(p, v, p_d, v_d, obs_p) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(err (B, N, 2m), obs_rel (B, N, K, m), obs_dist (B, N, K), slot_dist (B, N))`` of the core's arrays (see
+    :class:`~formation_env.sim.geometry.Geometry`): compiled row by row where numba is there,
+    else :func:`relative_arrays`, the same values bit for bit. Shapes are the caller's to get right."""
+    k = compiled_kernels()
+    if k is None:
+        return relative_arrays(p, v, p_d, v_d, obs_p)
+    (B, N, m), K = np.shape(p), np.shape(obs_p)[1]
+    err, rel, dist, slot = np.empty((B, N, 2 * m)), np.empty((B, N, K, m)), np.empty((B, N, K)), np.empty((B, N))
+    c = np.ascontiguousarray
+    k.layout.relative_rows(c(p), c(v), c(p_d), c(v_d), c(obs_p), err, rel, dist, slot)
+    return err, rel, dist, slot
+
+
+def relative_arrays(p, v, p_d, v_d, obs_p) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`relative` as array code."""
+    rel = obs_p[:, None] - p[:, :, None]
+    err = np.concatenate([p - p_d, v - v_d], axis=-1)
+    return err, rel, np.sqrt(sq_norm(rel)), np.sqrt(sq_norm(err[..., :p.shape[-1]]))
+
+
+def sq_norm(x: np.ndarray) -> np.ndarray:
+    """Squared norm over the last (short) axis, written out: faster than a reduction over it."""
+    out = x[..., 0] * x[..., 0]
+    for a in range(1, x.shape[-1]):
+        out = out + x[..., a] * x[..., a]
+    return out
+
+
+def pack_states(layout, p, v, p_d, v_d, a_ref, obs_p, obs_v, obs_r, obs_present, t) -> np.ndarray:
+    """The core's states (B, dim): :meth:`StateLayout.pack <formation_env.sim.state.StateLayout.pack>`
+    of ``layout``, compiled row by row where numba is there (the same values bit for bit).
+
+    For the core's own arrays, whose shapes it knows: the kernel does not check them, the
+    public ``StateLayout.pack`` (array code, numpy's shape errors) is what users call.
+    """
+    k = compiled_kernels()
+    if k is None:
+        return layout.pack(p, v, p_d, v_d, a_ref, obs_p, obs_v, obs_r, obs_present, t)
+    out = np.empty((np.shape(p)[0], layout.dim))
+    c = np.ascontiguousarray
+    k.layout.pack_rows(c(p), c(v), c(p_d), c(v_d), c(a_ref), c(obs_p), c(obs_v), c(obs_r), c(obs_present), c(t), out)
+    return out

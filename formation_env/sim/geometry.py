@@ -12,6 +12,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .fastpaths import relative, sq_norm  # noqa: F401  (sq_norm: imported from here by the control layer)
+
 
 class Geometry(NamedTuple):
     """Relative quantities of a batch of states (read-only use).
@@ -24,18 +26,18 @@ class Geometry(NamedTuple):
         ``c_k - p_i``: obstacle centres relative to each vehicle.
     obs_dist : ndarray (B, N, K)
         ``|c_k - p_i|``: centre distances.
+    slot_dist : ndarray (B, N)
+        ``|p_i - p_d,i|``.
     veh_dist : ndarray (B, N, N - 1) or None
         ``|p_j - p_i|`` to every other vehicle j (in index order, j != i), when asked for
         (small batches: it is B N^2 entries).
-    slot_dist : ndarray (B, N) or None
-        ``|p_i - p_d,i|``, with ``veh_dist`` (the same computation).
     """
 
     err: np.ndarray
     obs_rel: np.ndarray
     obs_dist: np.ndarray
+    slot_dist: np.ndarray
     veh_dist: np.ndarray | None = None
-    slot_dist: np.ndarray | None = None
 
     @property
     def pos_err(self) -> np.ndarray:
@@ -50,10 +52,10 @@ class Geometry(NamedTuple):
 
 def geometry(p, v, p_d, v_d, obs_p, *, vehicle_distances: bool = False) -> Geometry:
     """:class:`Geometry` of positions and velocities ``(B, N, m)``, slots and obstacles ``(B, K, m)``."""
-    err = np.concatenate([p - p_d, v - v_d], axis=-1)
     if not vehicle_distances:
-        rel = obs_p[:, None] - p[:, :, None]
-        return Geometry(err, rel, norm(rel))
+        err, rel, dist, slot = relative(p, v, p_d, v_d, obs_p)
+        return Geometry(err, rel, dist, slot)
+    err = np.concatenate([p - p_d, v - v_d], axis=-1)
     # the other vehicles, the obstacles and the own slot as one set of points: one difference and
     # one root for all; two flat gathers are cheaper than a 4-D broadcast at these sizes (same values)
     B, N, m = p.shape
@@ -62,7 +64,7 @@ def geometry(p, v, p_d, v_d, obs_p, *, vehicle_distances: bool = False) -> Geome
     i, j = _pairs(N, K)
     rel = (pts.take(j, axis=1) - pts.take(i, axis=1)).reshape(B, N, N + K, m)       # others, obstacles, slot
     dist = norm(rel)
-    return Geometry(err, rel[:, :, N - 1:-1], dist[:, :, N - 1:-1], dist[:, :, :N - 1], dist[:, :, -1])
+    return Geometry(err, rel[:, :, N - 1:-1], dist[:, :, N - 1:-1], dist[:, :, -1], dist[:, :, :N - 1])
 
 
 @functools.cache
@@ -91,11 +93,3 @@ def norm(x: np.ndarray) -> np.ndarray:
     scalar libm call per entry, 6-8 % of a vector-env step at B = 4,096.
     """
     return np.sqrt(sq_norm(x))
-
-
-def sq_norm(x: np.ndarray) -> np.ndarray:
-    """Squared norm over the last (short) axis, written out: faster than a reduction over it."""
-    out = x[..., 0] * x[..., 0]
-    for a in range(1, x.shape[-1]):
-        out = out + x[..., a] * x[..., a]
-    return out
