@@ -255,21 +255,25 @@ class NashNSBBCPolicy(Policy):
         """Memory for this call's rows: advanced, repeated or restarted by time (see module)."""
         B, N, K, m = t.shape[0], self.layout.n, self.layout.k, self.layout.m
         K_all = K + N if self.params.vehicle_safety_distance is not None else K  # all mode: obstacles, then vehicles
-        fresh = {
-            "t": np.full(B, -np.inf), "dp": np.zeros((B, m)), "dv": np.zeros((B, m)),
-            "da": np.zeros((B, m)), "active_in": np.zeros((B, N, K_all), bool),
-            "side_in": np.zeros((B, N, K_all)), "active_out": np.zeros((B, N, K_all), bool),
-            "side_out": np.zeros((B, N, K_all)), "ref_active_in": np.zeros((B, 1, K), bool),
-            "ref_side_in": np.zeros((B, 1, K)), "ref_active_out": np.zeros((B, 1, K), bool),
-            "ref_side_out": np.zeros((B, 1, K)),
-        }
+
+        def fresh():
+            return {
+                "t": np.full(B, -np.inf), "dp": np.zeros((B, m)), "dv": np.zeros((B, m)),
+                "da": np.zeros((B, m)), "active_in": np.zeros((B, N, K_all), bool),
+                "side_in": np.zeros((B, N, K_all)), "active_out": np.zeros((B, N, K_all), bool),
+                "side_out": np.zeros((B, N, K_all)), "ref_active_in": np.zeros((B, 1, K), bool),
+                "ref_side_in": np.zeros((B, 1, K)), "ref_active_out": np.zeros((B, 1, K), bool),
+                "ref_side_out": np.zeros((B, 1, K)),
+            }
+
         mem = self._mem
         if mem is None or mem["t"].shape[0] != B:
-            mem = fresh
+            mem = fresh()
         restart = t < mem["t"]
         advance = t > mem["t"]
         if restart.any():
-            new = {k: np.where(batch_mask(restart, v), fresh[k], v) for k, v in mem.items()}
+            start = fresh()        # built only when some row starts over (most calls step every row on)
+            new = {k: np.where(batch_mask(restart, v), start[k], v) for k, v in mem.items()}
         else:
             new = dict(mem)
         adv = advance & ~restart & np.isfinite(new["t"])
@@ -389,8 +393,8 @@ class NashNSBBCPolicy(Policy):
         d = np.zeros((B, K)) if d is None else np.ascontiguousarray(d, dtype=float)
         leader = self.avoid == "leader"
         side_in = np.ascontiguousarray(mem["ref_side_in"] if leader else mem["side_in"])
-        u, u_nash = np.empty((B, N, m)), np.empty((B, N, m))
-        act, sat, tasks = np.zeros((B, N), bool), np.zeros((B, N), bool), np.zeros((B, N, T), bool)
+        u, u_nash = np.empty((B, N, m)), np.empty((B, N, m))                  # the kernel fills every output
+        act, sat, tasks = np.empty((B, N), bool), np.empty((B, N), bool), np.empty((B, N, T), bool)
         side_out, da = np.empty_like(side_in), np.empty((B, m))
         c = np.ascontiguousarray
         policy_rows(c(s["p"]), c(s["v"]), c(s["p_d"]), c(s["v_d"]), c(s["a_ref"]), c(s["obs_p"]), c(s["obs_v"]),
