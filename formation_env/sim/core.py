@@ -22,7 +22,7 @@ from .._validate import fits_in_memory, integer, real_array, seed_value
 from ..errors import ArgumentTypeError, InvalidArgumentError, ShapeError
 from . import obstacles as obstacle_arrays
 from .dynamics import step as zoh_step
-from .fastpaths import PAIRWISE_MAX_VEHICLES, EdgeRows, nearest_vehicle_distance, pack_states
+from .fastpaths import PAIRWISE_MAX_VEHICLES, EdgeRows, nearest_vehicle_distance, pack_states, sq_norm
 from .geometry import Geometry, geometry, surface_distances
 from .scenario import Scenario, full_repr
 from .state import StateLayout
@@ -255,7 +255,7 @@ class BatchCore:
         tracking term is the leader's ``g |z_leader - z_ref|^2``), ``control = u_i^T R_ii u_i``.
         """
         formation, tracking = self._edges.costs(self.geometry().err)
-        return {"formation": formation, "tracking": tracking, "control": self._r * np.add.reduce(u * u, axis=2)}
+        return {"formation": formation, "tracking": tracking, "control": self._r * sq_norm(u)}
 
     def clearances(self) -> tuple[np.ndarray, np.ndarray]:
         """Smallest clearance of every vehicle to a present obstacle and to another vehicle, (B, N).
