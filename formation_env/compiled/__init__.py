@@ -14,7 +14,9 @@ Each kernel mirrors an array function of :mod:`formation_env.control` or
   running costs, the dynamics);
 * :mod:`.costs`: the players' running costs and the nearest-vehicle distances of a batch,
   row by row: what the batched core's steps call (:mod:`formation_env.sim.fastpaths`), and the
-  episode loop's costs.
+  episode loop's costs;
+* :mod:`.layout`: the batched core's relative geometry (errors to the slots, obstacle offsets
+  and distances) and its packed state vectors, row by row (:mod:`formation_env.sim.fastpaths`).
 
 The kernels import nothing else of the package (settings come as arrays: the plan's
 :meth:`~formation_env.control.policy.RolloutPlan.settings`), so the controllers, one layer
