@@ -15,7 +15,8 @@ pytest.importorskip("stable_baselines3")
 
 import formation_env as fe  # noqa: E402
 from formation_env.suite.evaluate import evaluate  # noqa: E402
-from train.rllib_run import RLlibConfig  # noqa: E402
+from train import action_units  # noqa: E402
+from train.rllib_run import RLlibConfig, ScaledActions, algorithm_config  # noqa: E402
 from train.rllib_run import main as rllib_main  # noqa: E402
 from train.tune_grid import main as tune_main  # noqa: E402
 
@@ -54,6 +55,9 @@ def test_the_rllib_route_trains_checkpoints_and_resumes_after_kill_9(trained):
     assert killed_early, "the kill came after the run had finished: nothing was resumed"
     meta = json.loads((run / "meta.json").read_text())
     assert meta["iteration"] == 2 and meta["env_steps"] > 0 and meta["library"] == "rllib"
+    # trained in the reference's unit (train.action_units), recorded for the suite's policy
+    assert meta["action_mapping"] == "clip"
+    assert meta["action_scale"] == action_units.reference_scale(TINY["scenario"], 0)
     rows = (run / "train.csv").read_text().splitlines()
     assert rows[0].startswith("iteration,") and [r.split(",")[0] for r in rows[1:]] == ["1", "2"]
     assert (run / "model" / "learner_group").is_dir()
@@ -72,7 +76,7 @@ def test_a_finished_rllib_run_is_left_alone_and_a_changed_config_refused(trained
     assert rllib_main(["--config", str(cfg), "--out", str(run), "--no-progress"]) == 2     # no --resume
     assert rllib_main(["--config", str(tmp_path / "missing.json"), "--out", str(tmp_path / "x")]) == 2
     for bad in (dict(iterations=0), dict(hidden=[]), dict(num_env_runners=-1), dict(library="sb3"),
-                dict(scenario="Formation-Nope-v0")):
+                dict(scenario="Formation-Nope-v0"), dict(action_scale=0.0), dict(action_scale="big")):
         with pytest.raises((ValueError, KeyError)):
             RLlibConfig(**{**TINY, **bad})
 
@@ -85,13 +89,53 @@ def test_the_rllib_policy_sees_what_the_env_shows_and_evaluates_by_spec(trained,
     env = fe.parallel_env(sc.id)
     obs, _ = env.reset(seed=3)
     u = policy.act(env.state()[None]).u[0]
+    scale = json.loads((run / "meta.json").read_text())["action_scale"]
     for agent, o in obs.items():
         i = int(agent.split("_")[1])
-        want = np.clip(sc.u_max * policy.actions(o[None])[0], -sc.u_max, sc.u_max)
+        # as the env runners acted: the sample clipped to the box ±u_max / scale, times the unit
+        a = policy.actions(o[None])[0]
+        want = scale * np.minimum(np.maximum(a, -sc.u_max / scale), sc.u_max / scale)
         np.testing.assert_allclose(u[i], want, rtol=1e-6, atol=1e-6)
     rows = evaluate([f"mine=rllib:{run / 'model'}", "zero"], [sc.id], [0], tmp_path, figures=False, progress=False)
     assert rows[0]["policy"] == "mine" and np.isfinite(rows[0]["cost_total"]) and rows[0]["steps"] == 400
     assert "RLlib PPO" in (tmp_path / "summary.md").read_text()
+
+
+def test_scaled_actions_reach_the_env_times_the_unit_and_pass_pettingzoos_api_test():
+    from pettingzoo.test import parallel_api_test
+
+    sid = "Formation-MovingObstacle-v0"
+    wrapped, plain = ScaledActions(fe.parallel_env(sid), 0.25), fe.parallel_env(sid)
+    box = wrapped.action_space("vehicle_0")
+    assert box is wrapped.action_space("vehicle_3") and np.allclose(box.high, 10.0 / 0.25) and box.dtype == np.float32
+    rng = np.random.default_rng(0)
+    def same(x, y):                      # per-agent dicts of arrays, or of info dicts
+        assert x.keys() == y.keys()
+        for agent in x:
+            if isinstance(x[agent], dict):
+                same(x[agent], y[agent])
+            else:
+                np.testing.assert_array_equal(x[agent], y[agent])
+
+    for x, y in zip(wrapped.reset(seed=5), plain.reset(seed=5), strict=True):
+        same(x, y)
+    for _ in range(20):
+        act = {a: rng.uniform(-8, 8, 2) for a in wrapped.agents}
+        for x, y in zip(wrapped.step(act), plain.step({a: 0.25 * u for a, u in act.items()}), strict=True):
+            same(x, y)
+    with pytest.raises(fe.InvalidArgumentError, match="outside the bound"):
+        wrapped.step({a: np.full(2, 41.0) for a in wrapped.agents})          # beyond the box: the env refuses
+    with pytest.raises((KeyError, ValueError)):
+        wrapped.action_space("vehicle_99")
+    with pytest.raises(ValueError):
+        ScaledActions(fe.parallel_env(sid), 0.0)
+    parallel_api_test(ScaledActions(fe.parallel_env(sid), 0.5), num_cycles=50)
+
+
+def test_the_rllib_config_clips_to_the_box_without_normalising():
+    conf = algorithm_config(RLlibConfig(**TINY, action_scale=0.5))
+    assert conf.normalize_actions is False and conf.clip_actions is True
+    assert conf.env_config["action_scale"] == 0.5
 
 
 def test_a_tune_grid_of_two_tiny_sb3_trials_gives_two_run_folders(tmp_path, capsys):

@@ -2,9 +2,11 @@
 
 The shared RLModule acts on every vehicle's local observation, built from the global state
 exactly as the PettingZoo env builds it (:class:`formation_env.ObservationLayout` with the
-env's default options), and its deterministic action (the Gaussian's mean) is mapped to the
-action box the way RLlib's env runners map it while training (``normalize_actions``:
-[-1, 1] stretched onto ±u_max, then clipped).
+env's default options), and its deterministic action (the Gaussian's mean) is mapped to an
+acceleration the way the run's env runners mapped it while training: clipped to the box
+``±u_max / action_scale`` and times ``action_scale`` (``meta.json``'s ``"action_mapping":
+"clip"``, :mod:`train.rllib_run`), or for runs that recorded no unit, RLlib's
+``normalize_actions`` (``[-1, 1]`` stretched onto ``±u_max``, then clipped).
 """
 
 from __future__ import annotations
@@ -59,11 +61,20 @@ class RLlibPolicy(Policy):
         self.name = "rllib-ppo-shared"
 
     def actions(self, obs: np.ndarray) -> np.ndarray:
-        """The module's deterministic actions in [-1, 1] (before the map onto ±u_max) for observations (n, dim)."""
+        """The deterministic actions, in the module's units (see :meth:`accelerations`), of observations (n, dim)."""
         with self._torch.no_grad():
             out = self.module.forward_inference({"obs": self._torch.from_numpy(np.asarray(obs, np.float32))})
             act = self._dist.from_logits(out["action_dist_inputs"]).to_deterministic().sample()
         return act.numpy().astype(float)
+
+    def accelerations(self, act: np.ndarray) -> np.ndarray:
+        """Accelerations [m/s^2] of the module's actions, mapped as the env runners mapped them in training."""
+        lim = self.scenario.u_max
+        if self.meta.get("action_mapping") == "clip":         # clip_actions to the box, then the unit
+            scale = float(self.meta["action_scale"])
+            return scale * np.clip(act, -lim / scale, lim / scale)
+        # release 0.1's runs, normalize_actions: low + (a + 1) (high - low) / 2 with the box ±u_max, clipped
+        return np.clip(lim * act, -lim, lim)
 
     def _act(self, states):
         B, N, m = states.shape[0], self.layout.n, self.layout.m
@@ -71,8 +82,7 @@ class RLlibPolicy(Policy):
         obs = self._obs_layout.build(s["p"], s["v"], s["p_d"], s["v_d"], s["obs_p"], s["obs_v"], s["obs_r"],
                                      s["obs_present"]).reshape(B * N, -1)
         lim = self.scenario.u_max
-        # RLlib's normalize_actions: low + (a + 1) (high - low) / 2 with the box ±u_max, then clipped
-        u = np.clip(lim * self.actions(obs), -lim, lim).reshape(B, N, m)
+        u = np.clip(self.accelerations(self.actions(obs)), -lim, lim).reshape(B, N, m)   # the clip: rounding only
         none = np.zeros((B, N), bool)
         return PolicyStep(u=u, u_nominal=u, safety_active=none, saturated=np.abs(u).max(axis=-1) >= lim)
 
@@ -80,8 +90,9 @@ class RLlibPolicy(Policy):
 def describe(model_dir) -> str:
     """One line about a trained RLlib model (for the evaluation reports)."""
     meta = _meta(model_dir)
+    unit = f", unit {meta['action_scale']:.4g} m/s^2" if meta.get("action_mapping") == "clip" else ""
     return (f"RLlib PPO (one module shared by the vehicles) trained {meta['iteration']} iterations, "
-            f"{meta['env_steps']} env steps on {meta['scenario']}")
+            f"{meta['env_steps']} env steps on {meta['scenario']}{unit}")
 
 
 def _trained(scenario, seed, model_dir) -> RLlibPolicy:

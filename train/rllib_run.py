@@ -16,6 +16,15 @@ checkpoint) and ``meta.json``, which ``formation-env evaluate --policies rllib:<
 reads. ``--resume`` continues from the newest checkpoint with the iteration counter intact; it
 refuses a folder made with another config, and a finished run is left as it is.
 
+Actions are in units of ``action_scale`` m/s^2, as in :mod:`train.run` (:mod:`train.action_units`;
+the default ``"reference"``: one unit is the 99th percentile of the reference's command
+components): the env runners see the box ``±u_max / action_scale`` (:class:`ScaledActions`),
+RLlib clips the Gaussian's samples to it without normalising them (``normalize_actions=False``,
+``clip_actions=True``, as SB3's PPO does), and the env gets ``action_scale`` times the action.
+``meta.json`` records the unit, and the suite's ``rllib:`` policy acts in it. ``"u_max"`` with
+``normalize_actions`` on was release 0.1's mapping (``[-1, 1]`` stretched onto ``±u_max``); runs
+without a recorded unit are read that way.
+
 A centralised critic on ``env.state()`` is not built: RLlib's new API stack has no ready
 module for it (its examples write a custom RLModule and connector), and the shared
 decentralised PPO is the baseline such a critic would be compared with.
@@ -33,10 +42,14 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+from gymnasium import spaces
+from pettingzoo.utils.wrappers import BaseParallelWrapper
+
 from formation_env._validate import integer, positive, text
 from formation_env.errors import FormationEnvError, InvalidArgumentError
 
-from . import objective
+from . import action_units, objective
 from .files import (
     append_row,
     changed_fields,
@@ -74,6 +87,8 @@ class RLlibConfig:
     lr, gamma : float
     hidden : list of int
         Hidden layer sizes of the policy and value networks.
+    action_scale : {"reference", "u_max"} or float
+        The unit of the action, m/s^2 per unit (:mod:`train.action_units`).
     collision_penalty : float or None
         Per vehicle-step in contact; ``None`` (default): priced from the reference
         (:func:`train.objective.priced_penalty`). The run refuses a penalty under which a floor
@@ -94,6 +109,7 @@ class RLlibConfig:
     lr: float = 3e-4
     gamma: float = 0.99
     hidden: list = field(default_factory=lambda: [64, 64])
+    action_scale: float | str = "reference"
     collision_penalty: float | None = None
     checkpoint_every: int = 10
 
@@ -113,6 +129,7 @@ class RLlibConfig:
             raise InvalidArgumentError(f"hidden must be a non-empty list of ints >= 1, got {self.hidden!r}")
         for k, h in enumerate(self.hidden):
             integer(f"hidden[{k}]", h, low=1)
+        action_units.check_action_scale(self.action_scale)
         import formation_env as fe
 
         fe.get_scenario(text("scenario", self.scenario))     # an unknown ID fails now
@@ -122,14 +139,46 @@ class RLlibConfig:
         return config_from_data(cls, read_json_object(path), overrides)
 
 
+class ScaledActions(BaseParallelWrapper):
+    """A PettingZoo parallel env whose actions are in units of ``scale`` m/s^2.
+
+    Every agent's action space is the box ``±u_max / scale`` (one object, as PettingZoo's API
+    asks); :meth:`step` sends ``scale`` times each action to the env, which refuses what lies
+    beyond ``±u_max`` (up to its rounding slack) as it would unscaled.
+    """
+
+    def __init__(self, env, scale: float) -> None:
+        super().__init__(env)
+        positive("scale", scale)
+        self.scale = float(scale)
+        lim = env.unwrapped.scenario.u_max
+        first = env.action_space(env.possible_agents[0])
+        self._box = spaces.Box(-lim / self.scale, lim / self.scale, first.shape, np.float32)
+
+    def action_space(self, agent):
+        self.env.action_space(agent)                      # an unknown agent fails as in the env
+        return self._box
+
+    def step(self, actions):
+        if not isinstance(actions, dict):
+            return self.env.step(actions)                 # the env's own error
+        return self.env.step({a: self.scale * np.asarray(u, dtype=float) for a, u in actions.items()})
+
+
 def make_env(env_config: dict):
     """The env RLlib samples from (registered under :data:`ENV_NAME`; runs in each env runner)."""
     from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 
     import formation_env as fe
 
-    return ParallelPettingZooEnv(fe.parallel_env(env_config["scenario"], reference_info=False,
-                                                 collision_penalty=env_config["collision_penalty"]))
+    env = fe.parallel_env(env_config["scenario"], reference_info=False,
+                          collision_penalty=env_config["collision_penalty"])
+    return ParallelPettingZooEnv(ScaledActions(env, env_config["action_scale"]))
+
+
+def action_unit(cfg: RLlibConfig) -> float:
+    """The run's action unit in m/s^2 (``cfg.action_scale`` resolved for its scenario and seed)."""
+    return action_units.resolve(cfg.action_scale, cfg.scenario, cfg.seed)
 
 
 def algorithm_config(cfg: RLlibConfig):
@@ -141,8 +190,9 @@ def algorithm_config(cfg: RLlibConfig):
     register_env(ENV_NAME, make_env)
     return (
         PPOConfig()
-        .environment(ENV_NAME, env_config={"scenario": cfg.scenario,
-                                           "collision_penalty": objective.config_penalty(cfg)})
+        .environment(ENV_NAME, env_config={"scenario": cfg.scenario, "action_scale": action_unit(cfg),
+                                           "collision_penalty": objective.config_penalty(cfg)},
+                     normalize_actions=False, clip_actions=True)      # SB3's way: clip to the box, no squash
         .multi_agent(policies={MODULE}, policy_mapping_fn=_shared)
         .env_runners(num_env_runners=cfg.num_env_runners, num_envs_per_env_runner=cfg.num_envs_per_env_runner,
                      num_cpus_per_env_runner=1)
@@ -238,7 +288,8 @@ def train(cfg: RLlibConfig, out, *, resume: bool = False, progress: bool = True,
         shutil.rmtree(model, ignore_errors=True)
         os.replace(tmp, model)
         meta = {"library": "rllib", "algo": "ppo", "mode": "shared", "module": MODULE, "scenario": cfg.scenario,
-                "collision_penalty": cfg.collision_penalty, "seed": cfg.seed, **state}
+                "collision_penalty": cfg.collision_penalty, "seed": cfg.seed, "action_scale": action_unit(cfg),
+                "action_mapping": "clip", **state}
         (out / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
         algo.stop()
         return meta
