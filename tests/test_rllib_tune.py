@@ -74,6 +74,12 @@ def test_a_finished_rllib_run_is_left_alone_and_a_changed_config_refused(trained
     assert rllib_main(["--config", str(other), "--out", str(run), "--resume", "--no-progress"]) == 2
     assert "['lr'] differ" in capsys.readouterr().err
     assert rllib_main(["--config", str(cfg), "--out", str(run), "--no-progress"]) == 2     # no --resume
+    old = tmp_path / "old_run"                       # a run folder of release 0.1: no action unit recorded
+    old.mkdir()
+    (old / "config.json").write_text(json.dumps({k: v for k, v in json.loads((run / "config.json").read_text()).items()
+                                                 if k != "action_scale"}))
+    assert rllib_main(["--config", str(cfg), "--out", str(old), "--resume", "--no-progress"]) == 2
+    assert "before action_scale" in capsys.readouterr().err
     assert rllib_main(["--config", str(tmp_path / "missing.json"), "--out", str(tmp_path / "x")]) == 2
     for bad in (dict(iterations=0), dict(hidden=[]), dict(num_env_runners=-1), dict(library="sb3"),
                 dict(scenario="Formation-Nope-v0"), dict(action_scale=0.0), dict(action_scale="big")):

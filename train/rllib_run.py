@@ -236,7 +236,11 @@ def train(cfg: RLlibConfig, out, *, resume: bool = False, progress: bool = True,
     if (out / "config.json").exists():
         if not resume:
             raise FileExistsError(f"{out} holds a run already; pass --resume or another --out")
-        changed = changed_fields(json.loads((out / "config.json").read_text()), cfg, "iterations")
+        stored = json.loads((out / "config.json").read_text())
+        if "action_scale" not in stored:      # made before action units: its policy acts in release 0.1's
+            raise InvalidArgumentError(f"{out} was trained with actions stretched onto ±u_max (a run made before "
+                                       "action_scale); it cannot go on in another unit: use another --out")
+        changed = changed_fields(stored, cfg, "iterations")
         if changed:
             raise InvalidArgumentError(f"{out} was made with another config ({changed} differ from "
                                        f"{out / 'config.json'}); resume it with that one (only iterations "
