@@ -49,13 +49,7 @@ def _sections() -> list[tuple[str, str]]:
 
 
 def _numbers(text: str) -> list[float]:
-    out = []
-    for tok in NUMBER.findall(text):
-        try:
-            out.append(float(tok.replace("−", "-").replace(",", "")))
-        except ValueError:
-            pass
-    return out
+    return [float(tok.replace("−", "-").replace(",", "")) for tok in NUMBER.findall(text)]
 
 
 def _half_unit(tok: str) -> float:
@@ -90,7 +84,6 @@ def _quoted(title: str, text: str) -> list[str]:
     skip = next((v for k, v in COMPUTED.items() if title.startswith(k)), set())
     body = re.sub(r"`[^`]*`|\]\([^)]*\)|[Rr]elease \d+\.\d+", " ", text)   # code, link targets, versions
     body = " ".join(s for s in re.split(r"(?<=[.;:])\s+", body) if "*ad hoc*" not in s)
-    body = body.replace("*ad hoc*", "")
     out = []
     for tok in NUMBER.findall(body):
         plain = tok.replace(",", "").lstrip("+-−")

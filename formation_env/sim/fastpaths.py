@@ -81,7 +81,7 @@ class EdgeRows:
             return self.costs_arrays(err)
         formation, tracking = np.empty(err.shape[:2]), np.empty(err.shape[:2])
         k.costs.player_costs(np.ascontiguousarray(err), self.heads, self.tails, self.leader, self.lam, self.incident,
-                       formation, tracking)
+                             formation, tracking)
         return formation, tracking
 
     def costs_arrays(self, err: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .fastpaths import relative, sq_norm  # noqa: F401  (sq_norm: imported from here by the control layer)
+from .fastpaths import relative, sq_norm
 
 
 class Geometry(NamedTuple):
