@@ -17,6 +17,15 @@ Modes
     ends with the reference's command of the state (every vehicle's, divided by u_max), and
     each vehicle's reward pays ``residual_cost · dt · |δ_i|²`` for its residual δ_i [m/s^2]
     on top of the game's cost (the held-out scores and ``step_rewards`` do not).
+``deviate``
+    One vehicle (``deviator``) deviates from the reference while the others run it: the
+    action is that vehicle's correction (times ``residual_scale`` m/s^2) to its reference
+    command, the sum limited to ±u_max; it observes its local observation followed by its
+    reference command (divided by u_max), and is rewarded with its own reward only (its game
+    cost J_i's step and any collision penalty), minus ``residual_cost · dt · |δ|²``. A policy
+    that raises this return lowers the deviator's J_i against the others' reference laws: a
+    lower bound on the exploitability of the reference as a Nash equilibrium of the episode
+    (:mod:`formation_env.control.exploitability` gives the exact one where the game is LQ).
 ``shared``
     Parameter sharing: one sub-env per vehicle of every copy (B N of them), each observing
     its local observation (:mod:`formation_env.envs.observations`), acting with its own
@@ -55,13 +64,15 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from formation_env import Episodes, InvalidArgumentError
-from formation_env._validate import positive
+from formation_env._validate import integer, positive
 from formation_env.envs.options import make_options
 
 from .features import critic_dim, critic_features, reference_features
 from .objective import REWARDS, training_reward
 
-MODES = ("joint", "residual", "shared")
+MODES = ("joint", "residual", "shared", "deviate")
+#: the modes whose action is a correction to the reference controller's command
+RESIDUAL_MODES = ("residual", "deviate")
 OBSERVATIONS = ("local", "state")
 
 
@@ -73,9 +84,11 @@ class FormationSB3VecEnv(VecEnv):
     scenario : str or Scenario
     num_envs : int
         B, the number of copies (``shared`` mode has B N sub-envs).
-    mode : {"joint", "residual", "shared"}
+    mode : {"joint", "residual", "shared", "deviate"}
     residual_scale : float
-        m/s^2 per unit of residual action.
+        m/s^2 per unit of residual action (``residual`` and ``deviate`` modes).
+    deviator : int, optional
+        ``deviate`` mode: the index of the vehicle that learns (required there, refused elsewhere).
     action_scale : float, optional
         Joint and shared modes: m/s^2 per unit of action (default ``u_max``: the box is
         ``[-1, 1]``); the box is ``±u_max / action_scale``.
@@ -85,7 +98,7 @@ class FormationSB3VecEnv(VecEnv):
     seed : int
         Copy r's first episode is seeded ``seed + r``.
     observation : {"local", "state"}
-        What a joint or residual policy observes (``shared`` is always local).
+        What a joint or residual policy observes (``shared`` and ``deviate``: always local).
     reward : {"cost", "log_cost"}
         The training reward (see the module docstring).
     reset_seeds : list of int, optional
@@ -94,7 +107,7 @@ class FormationSB3VecEnv(VecEnv):
         Truncate each copy's first episode at a random length (see the module docstring);
         not with ``reset_seeds``.
     residual_cost : float
-        Residual mode: the weight of the residual's size in the training reward (see ``residual``).
+        Residual and deviate modes: the weight of the residual's size in the training reward.
     **options
         :class:`~formation_env.EnvOptions` (``collision_penalty``, ...).
     """
@@ -102,12 +115,12 @@ class FormationSB3VecEnv(VecEnv):
     def __init__(self, scenario, num_envs: int = 8, *, mode: str = "joint", residual_scale: float = 2.0,
                  seed: int = 0, reset_seeds=None, observation: str = "local", reward: str = "cost",
                  desync_starts: bool = False, residual_cost: float = 0.0, action_scale: float | None = None,
-                 critic_state: bool = False, **options) -> None:
+                 critic_state: bool = False, deviator: int | None = None, **options) -> None:
         if mode not in MODES:
             raise InvalidArgumentError(f"mode must be one of {MODES}, got {mode!r}")
-        if observation not in OBSERVATIONS or (mode == "shared" and observation != "local"):
-            raise InvalidArgumentError(f"observation must be one of {OBSERVATIONS} ('local' in shared mode), "
-                             f"got {observation!r}")
+        if observation not in OBSERVATIONS or (mode in ("shared", "deviate") and observation != "local"):
+            raise InvalidArgumentError(f"observation must be one of {OBSERVATIONS} ('local' in shared and deviate "
+                                       f"modes), got {observation!r}")
         self.observation = observation
         if critic_state and mode != "shared":
             raise InvalidArgumentError(f"critic_state (a centralised critic per vehicle) needs mode 'shared', "
@@ -120,23 +133,29 @@ class FormationSB3VecEnv(VecEnv):
             raise InvalidArgumentError(f"reset_seeds must hold {num_envs} seeds, one per copy; got {len(reset_seeds)}")
         if not residual_scale > 0:
             raise InvalidArgumentError(f"residual_scale must be > 0, got {residual_scale!r}")
+        residual = mode in RESIDUAL_MODES
         if action_scale is not None:
-            if mode == "residual":
+            if residual:
                 raise InvalidArgumentError("action_scale is the unit of joint and shared actions; a residual's "
                                            "unit is residual_scale")
             positive("action_scale", action_scale)
-        options.setdefault("reference_info", mode == "residual")
-        self.mode = mode
-        self._ep = Episodes(scenario, num_envs, make_options(options),
-                            need_reference=mode == "residual")
+        options.setdefault("reference_info", residual)
+        self.mode, self.residual = mode, residual
+        self._ep = Episodes(scenario, num_envs, make_options(options), need_reference=residual)
         self.scenario = self._ep.scenario
         self.B, self.N, self.m = num_envs, self._ep.core.N, self._ep.core.m
-        if mode == "residual":
+        if (deviator is None) == (mode == "deviate"):
+            raise InvalidArgumentError(f"deviator (the index of the vehicle that learns) is deviate mode's, and it "
+                                       f"needs one; got deviator {deviator!r} in mode {mode!r}")
+        if deviator is not None:
+            integer("deviator", deviator, low=0, high=self.N - 1)
+        self.deviator = deviator
+        if residual:
             self.scale = float(residual_scale)
         else:
             self.scale = self.scenario.u_max if action_scale is None else float(action_scale)
         #: the action box's bound, in action units (1 in residual mode: ±residual_scale m/s^2)
-        self.action_bound = 1.0 if mode == "residual" else self.scenario.u_max / self.scale
+        self.action_bound = 1.0 if residual else self.scenario.u_max / self.scale
         self.render_mode = None
         self.seed_base, self.reset_seeds = int(seed), reset_seeds
         if mode == "shared":
@@ -144,6 +163,8 @@ class FormationSB3VecEnv(VecEnv):
             #: where the actor's part of an observation ends (the critic's part follows, if any)
             self.local_dim = obs_dim
             obs_dim += critic_dim(self._ep.core.layout) if critic_state else 0
+        elif mode == "deviate":   # its own observation and its own reference command
+            obs_dim, act_dim, n = self._ep.obs_layout.dim + self.m, self.m, self.B
         else:
             obs_dim = self._ep.core.layout.dim if observation == "state" else self.N * self._ep.obs_layout.dim
             obs_dim += self.N * self.m if mode == "residual" else 0          # the reference's command
@@ -180,14 +201,18 @@ class FormationSB3VecEnv(VecEnv):
     def step_wait(self):
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
-        a = self._actions.reshape(self.B, self.N, self.m).astype(np.float64) * self.scale
+        if self.mode == "deviate":      # the others' corrections are zero: they run the reference
+            a = np.zeros((self.B, self.N, self.m))
+            a[:, self.deviator] = self._actions.reshape(self.B, self.m).astype(np.float64) * self.scale
+        else:
+            a = self._actions.reshape(self.B, self.N, self.m).astype(np.float64) * self.scale
         self._actions = None
-        rewards, terminated, truncated = self._ep.step(a, residual=self.mode == "residual")
+        rewards, terminated, truncated = self._ep.step(a, residual=self.residual)
         if self._first.any():
             truncated = truncated | (self._first & (self._ep.core.steps >= self._cut) & ~terminated)
         #: the core's infos and rewards of this step, (B, N, ...), before finished copies are reset
         self.step_infos, self.step_rewards = self._ep.infos, rewards
-        if self.mode == "residual" and self.residual_cost:
+        if self.residual and self.residual_cost:
             rewards = rewards - self.residual_cost * self.scenario.dt * np.sum(a * a, axis=-1)
         rewards = training_reward(rewards, self.reward)
         obs = self._observe()
@@ -207,6 +232,8 @@ class FormationSB3VecEnv(VecEnv):
             obs[idx] = fresh[idx]
         if self.mode == "shared":
             rew, dones = rewards.reshape(-1), np.repeat(done, self.N)
+        elif self.mode == "deviate":
+            rew, dones = rewards[:, self.deviator], done
         else:
             rew, dones = rewards.sum(axis=1), done
         return obs, rew.astype(np.float32), dones, infos
@@ -270,8 +297,8 @@ class FormationSB3VecEnv(VecEnv):
     def reference_actions(self) -> np.ndarray:
         """The reference controller's action for the current observations, in action units
         (m/s^2 / ``scale``, as the policy outputs them), shaped like a batch of actions.
-        Needs ``reference_info=True``; zeros in residual mode (the reference's own residual)."""
-        if self.mode == "residual":
+        Needs ``reference_info=True``; zeros in residual and deviate modes (the reference's own residual)."""
+        if self.residual:
             return np.zeros((self.num_envs,) + self.action_space.shape, np.float32)
         ref = self._ep.infos.get("reference_action")
         if ref is None:
@@ -289,6 +316,10 @@ class FormationSB3VecEnv(VecEnv):
         return [None] * self.B
 
     def _observe(self) -> np.ndarray:
+        if self.mode == "deviate":
+            i, u_ref = self.deviator, self._ep.infos["reference_action"]
+            return np.concatenate([self._ep.local_observations()[:, i],
+                                   reference_features(u_ref[:, i:i + 1], self.scenario.u_max)], axis=1)
         if self.observation == "state":
             obs = self._ep.state().astype(np.float32)
         else:

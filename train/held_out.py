@@ -18,28 +18,37 @@ def team_episodes(env, act) -> dict:
 
     ``act(obs) -> actions`` in action units. Returns the mean team return (the players'
     rewards summed: minus the game costs and the collision penalties), the mean summed game
-    cost and the share of copies with a contact.
+    cost and the share of copies with a contact; in ``deviate`` mode also the deviator's mean
+    game cost J_i (``deviator_cost``), what its learner lowers.
     """
     obs = env.reset()
     B, n_per = env.B, env.num_envs // env.B
     ret, cost = np.zeros(B), np.zeros(B)
     contact = np.zeros(B, bool)
     live = np.ones(B, bool)
+    own = np.zeros(B)
     while live.any():
         obs, _, done, _ = env.step(act(obs))
         inf, rew = env.step_infos, env.step_rewards          # the true rewards, whatever the training reward
         step_cost = (inf["cost_formation"] + inf["cost_tracking"] + inf["cost_control"]).sum(axis=1)
         ret += np.where(live, rew.sum(axis=1), 0.0)
         cost += np.where(live, step_cost, 0.0)
+        if env.mode == "deviate":
+            i = env.deviator
+            own += np.where(live, inf["cost_formation"][:, i] + inf["cost_tracking"][:, i]
+                            + inf["cost_control"][:, i], 0.0)
         contact |= live & (inf["obstacle_contact"] | inf["vehicle_contact"]).any(axis=1)
         live &= ~done.reshape(B, n_per)[:, 0]
-    return {"team_return": float(ret.mean()), "game_cost": float(cost.mean()),
-            "contact_share": float(contact.mean())}
+    out = {"team_return": float(ret.mean()), "game_cost": float(cost.mean()),
+           "contact_share": float(contact.mean())}
+    if env.mode == "deviate":
+        out["deviator_cost"] = float(own.mean())
+    return out
 
 
 def reference_score(env) -> dict:
-    """:func:`team_episodes` of the reference controller (residual mode: a zero residual)."""
-    if env.mode == "residual":
+    """:func:`team_episodes` of the reference controller (residual and deviate modes: a zero residual)."""
+    if env.residual:
         return team_episodes(env, lambda obs: np.zeros((env.num_envs,) + env.action_space.shape, np.float32))
     ref = make_policy(env.scenario.reference_policy, env.scenario)
 

@@ -4,7 +4,8 @@ The run folder's ``meta.json`` (written by :mod:`train.run`) says the algorithm 
 mode; ``vecnormalize.pkl`` holds the observation statistics. The policy maps the global
 state to accelerations like every other policy: in ``shared`` mode it builds each
 vehicle's local observation from the state; in ``residual`` mode it adds its correction to
-the reference controller's command.
+the reference controller's command; in ``deviate`` mode it adds the deviator's correction to
+that vehicle's reference command and leaves the others' commands the reference's.
 """
 
 from __future__ import annotations
@@ -51,6 +52,8 @@ class TrainedPolicy(Policy):
         self.meta = json.loads(meta_path.read_text())
         self.model = {"ppo": PPO, "sac": SAC}[self.meta["algo"]].load(str(path), device="cpu")
         self.mode = self.meta["mode"]
+        self._residual = self.mode in ("residual", "deviate")
+        self._deviator = self.meta.get("deviator")
         self._bound = float(self.model.action_space.high.flat[0])     # its action box, in action units
         self._obs_rms, self._clip = None, 10.0
         if self.meta.get("normalize"):
@@ -62,12 +65,12 @@ class TrainedPolicy(Policy):
         self._obs_layout = ObservationLayout.from_options(scenario.formation, opt)
         # a residual corrects the reference it was trained on, not the evaluated scenario's
         # default (which is a leader-only mode in two thesis scenarios)
-        self._reference = self._trained_reference(scenario) if self.mode == "residual" else None
+        self._reference = self._trained_reference(scenario) if self._residual else None
         self.observation = self.meta.get("observation", "state")
         want = {"shared": self._obs_layout.dim, "local": self.layout.n * self._obs_layout.dim,
-                "state": self.layout.dim}["shared" if self.mode == "shared" else self.observation]
-        if self.mode == "residual" and self.meta.get("sees_reference", False):
-            want += self.layout.n * self.layout.m
+                "state": self.layout.dim}["shared" if self.mode in ("shared", "deviate") else self.observation]
+        if self._residual and self.meta.get("sees_reference", False):
+            want += (1 if self.mode == "deviate" else self.layout.n) * self.layout.m
         self._critic_state = self.meta.get("critic", "local") == "state"
         if self._critic_state:                 # MAPPO: the critic's part follows (the actor does not read it)
             want += critic_dim(self.layout)
@@ -75,6 +78,11 @@ class TrainedPolicy(Policy):
             raise ValueError(f"{path} was trained on observations of shape {self.model.observation_space.shape}; "
                              f"{scenario.id} gives ({want},)")
         self.name = f"sb3-{self.meta['algo']}-{self.mode}"
+        if self.mode == "deviate":
+            if not 0 <= self._deviator < self.layout.n:
+                raise InvalidArgumentError(f"{path} deviates vehicle {self._deviator}; {scenario.id} has "
+                                           f"{self.layout.n} vehicles")
+            self.name += f"-{self._deviator}"
 
     def _trained_reference(self, scenario) -> Policy:
         spec = self.meta.get("reference")
@@ -98,23 +106,31 @@ class TrainedPolicy(Policy):
 
     def _act(self, states):
         B, N, m = states.shape[0], self.layout.n, self.layout.m
-        if self.observation == "state" and self.mode != "shared":
+        i = self._deviator
+        if self.observation == "state" and self.mode not in ("shared", "deviate"):
             obs = states.astype(np.float32)
-        else:  # local observations, per vehicle (shared) or side by side (joint, residual)
+        else:  # local observations, per vehicle (shared), side by side (joint, residual), or the deviator's
             s = self.layout.unpack(states)
             obs = self._obs_layout.build(s["p"], s["v"], s["p_d"], s["v_d"], s["obs_p"], s["obs_v"], s["obs_r"],
-                                         s["obs_present"]).reshape(B * N if self.mode == "shared" else B, -1)
+                                         s["obs_present"])
+            obs = obs[:, i] if self.mode == "deviate" else obs.reshape(B * N if self.mode == "shared" else B, -1)
         lim = self.scenario.u_max
-        if self.mode == "residual":
+        if self._residual:
             nominal = self._reference.act(states).u
             if self.meta.get("sees_reference", False):       # runs of earlier releases did not
-                obs = np.concatenate([obs, reference_features(nominal, lim)], axis=1)
+                seen = nominal[:, i:i + 1] if self.mode == "deviate" else nominal
+                obs = np.concatenate([obs, reference_features(seen, lim)], axis=1)
         if self._critic_state:
             obs = np.concatenate([obs, critic_features(states, self.layout, self.scenario.formation.leader)], axis=1)
         act, _ = self.model.predict(self._normalize(obs), deterministic=True)
         bound = self._bound
-        act = np.clip(np.asarray(act, dtype=float).reshape(B, N, m), -bound, bound)   # the model's action space
-        if self.mode == "residual":
+        act = np.clip(np.asarray(act, dtype=float), -bound, bound)   # the model's action space
+        if self.mode == "deviate":   # the others' corrections are zero, as in training
+            full = np.zeros((B, N, m))
+            full[:, i] = act.reshape(B, m)
+            act = full
+        act = act.reshape(B, N, m)
+        if self._residual:
             u = np.clip(nominal + self.meta["residual_scale"] * act, -lim, lim)
         else:   # in m/s^2: units of action_scale (runs before it: u_max), at most the actuator bound
             nominal = u = np.clip(self.meta.get("action_scale", lim) * act, -lim, lim)

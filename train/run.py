@@ -37,7 +37,7 @@ from formation_env.errors import ArgumentTypeError, FormationEnvError, InvalidAr
 from formation_env.progress import Progress
 
 from . import action_units, bc, objective, resume_state
-from .adapters import MODES, OBSERVATIONS, REWARDS, FormationSB3VecEnv
+from .adapters import MODES, OBSERVATIONS, RESIDUAL_MODES, REWARDS, FormationSB3VecEnv
 from .files import (
     changed_fields,
     config_from_data,
@@ -60,7 +60,7 @@ class TrainConfig:
     Parameters
     ----------
     algo : {"ppo", "sac"}
-    mode : {"joint", "residual", "shared"}
+    mode : {"joint", "residual", "shared", "deviate"}
     observation : {"local", "state"}
         What a joint or residual policy observes (see :mod:`train.adapters`).
     desync_starts : bool
@@ -70,6 +70,13 @@ class TrainConfig:
         ``shared`` PPO's critic: on each vehicle's local observation, as its actor (IPPO with
         parameter sharing), or on the global state and the vehicle's index (MAPPO,
         :mod:`train.mappo`; the actor still sees only its own observation).
+    deviator : int or None
+        ``deviate`` mode: the vehicle that learns while the others run the reference (an
+        exploitability run, :mod:`train.adapters`); None in every other mode.
+    reference : str or None
+        The policy spec of the reference the env runs (the residual's base, the others' law in
+        ``deviate`` mode, the reference row of ``eval.csv``); None: the scenario's. The objective
+        check and the priced penalty always use the scenario's.
     k_vehicles, agent_id : int, bool
         Local observations with the nearest other vehicles and a one-hot of the vehicle's
         index (:class:`formation_env.EnvOptions`; off by default).
@@ -94,11 +101,11 @@ class TrainConfig:
         ``zero`` and ``nash`` floors on the training distribution (:mod:`train.objective`;
         the check is written to ``objective.json`` either way).
     residual_cost : float
-        Residual mode: what the residual's size costs in the training reward,
+        Residual and deviate modes: what the residual's size costs in the training reward,
         ``residual_cost · dt · |δ_i|²`` per vehicle (the game's own form of effort, weight 1 by
         default), so that the learner corrects the reference only where that pays.
     residual_scale : float
-        Residual mode: m/s^2 per unit of the residual action.
+        Residual and deviate modes: m/s^2 per unit of the residual action.
     action_scale : {"reference", "u_max"} or float
         Joint and shared modes: the unit of the action, m/s^2 per unit (:mod:`train.action_units`).
         ``"reference"`` (default): the 99th percentile of the reference's command components
@@ -122,6 +129,8 @@ class TrainConfig:
     mode: str = "joint"
     observation: str = "local"
     critic: str = "local"
+    deviator: int | None = None
+    reference: str | None = None
     k_vehicles: int = 0
     agent_id: bool = False
     desync_starts: bool = True
@@ -171,7 +180,15 @@ class TrainConfig:
             raise InvalidArgumentError(f"critic 'state' (MAPPO) is shared PPO's; got algo {self.algo!r}, "
                                        f"mode {self.mode!r}")
         action_units.check_action_scale(self.action_scale)
-        if self.mode == "residual" and self.action_scale != "reference":
+        if self.deviator is not None or self.mode == "deviate":
+            if self.mode != "deviate" or self.deviator is None:
+                raise InvalidArgumentError(f"deviator (the vehicle that learns) is mode 'deviate''s, and it needs "
+                                           f"one; got deviator {self.deviator!r} in mode {self.mode!r}")
+            n = fe.get_scenario(self.scenario).formation.n_vehicles
+            integer("deviator", self.deviator, low=0, high=n - 1)
+        if self.reference is not None:
+            fe.make_policy(text("reference", self.reference), fe.get_scenario(self.scenario))  # unknown: fails now
+        if self.mode in RESIDUAL_MODES and self.action_scale != "reference":
             raise InvalidArgumentError(f"action_scale {self.action_scale!r}: a residual's unit is residual_scale "
                                        f"(leave action_scale out in residual mode)")
         positive("residual_cost", self.residual_cost, allow_zero=True)
@@ -179,7 +196,7 @@ class TrainConfig:
         flag("check_objective", self.check_objective)
         if not isinstance(self.algo_kwargs, dict):
             raise ArgumentTypeError(f"algo_kwargs must be a JSON object, got {self.algo_kwargs!r}")
-        if self.bc_samples and self.mode == "residual":
+        if self.bc_samples and self.mode in RESIDUAL_MODES:
             raise InvalidArgumentError("behaviour cloning warm-starts joint or shared control; the reference's "
                                        "residual is 0")
 
@@ -208,8 +225,8 @@ class ProgressBar(BaseCallback):
 
 
 def action_scale(cfg: TrainConfig) -> float | None:
-    """The config's action unit in m/s^2 (None in residual mode, whose unit is ``residual_scale``)."""
-    return None if cfg.mode == "residual" else action_units.resolve(cfg.action_scale, cfg.scenario, cfg.seed)
+    """The config's action unit in m/s^2 (None in residual and deviate modes, whose unit is ``residual_scale``)."""
+    return None if cfg.mode in RESIDUAL_MODES else action_units.resolve(cfg.action_scale, cfg.scenario, cfg.seed)
 
 
 def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, reference_info: bool = False):
@@ -218,8 +235,9 @@ def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, re
                               seed=seed, reset_seeds=reset_seeds, observation=cfg.observation, reward=cfg.reward,
                               collision_penalty=objective.config_penalty(cfg), k_vehicles=cfg.k_vehicles,
                               agent_id=cfg.agent_id, desync_starts=cfg.desync_starts and reset_seeds is None,
-                              residual_cost=cfg.residual_cost,
-                              reference_info=reference_info or cfg.mode == "residual")
+                              residual_cost=cfg.residual_cost, deviator=cfg.deviator,
+                              reference_info=reference_info or cfg.mode in RESIDUAL_MODES,
+                              **({} if cfg.reference is None else {"reference": cfg.reference}))
 
 
 def _save_untrained(model, normalize, folder: Path) -> None:
@@ -424,8 +442,9 @@ rollout is dropped).
             "reference": getattr(venv.unwrapped.reference, "name", None),
             "reference_avoid": venv.unwrapped.reference_avoid,
             "seed": cfg.seed, "k_vehicles": cfg.k_vehicles, "agent_id": cfg.agent_id,
-            "sees_reference": cfg.mode == "residual", "residual_cost": cfg.residual_cost,
-            "action_scale": None if cfg.mode == "residual" else venv.unwrapped.scale, "critic": cfg.critic}
+            "sees_reference": cfg.mode in RESIDUAL_MODES, "residual_cost": cfg.residual_cost,
+            "action_scale": None if cfg.mode in RESIDUAL_MODES else venv.unwrapped.scale, "critic": cfg.critic,
+            "deviator": cfg.deviator}
     write_atomic(out / "meta.json", json.dumps(meta, indent=1) + "\n")
     if (out / "untrained" / "model.zip").exists():   # the same run before its first update
         write_atomic(out / "untrained" / "meta.json", json.dumps({**meta, "steps": 0}, indent=1) + "\n")
