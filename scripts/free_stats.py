@@ -33,7 +33,6 @@ FIRST_SEED = 20_000
 NAMES = {"ppo_free": "IPPO (critic on the local observation)",
          "ppo_free_mappo": "MAPPO (critic on the state in the team's frame)"}
 FIGURE = Path("docs/img/rl_free_seeds.png")
-REPS = 2000
 
 
 PLAYERS: dict = {}   # policy name -> mean J_i per player over its episodes (the per-player table)
@@ -59,15 +58,6 @@ def _player_table(leader: int) -> list[str]:
     return out
 
 
-def _interval(scores: np.ndarray, statistic) -> tuple[float, float, float]:
-    """rliable's point estimate and 95 % stratified-bootstrap interval of ``statistic`` over a
-    (runs, episodes) matrix: runs resampled within each episode."""
-    from rliable import library as rly
-
-    point, ci = rly.get_interval_estimates({"x": scores}, lambda s: np.array([statistic(s)]), reps=REPS)
-    return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--eval-seeds", type=int, default=20)
@@ -77,6 +67,7 @@ def main() -> int:
 
     from train.curves import plot, read_run
     from train.policies import TrainedPolicy
+    from train.stats import REPS, stratified_interval
 
     np.random.seed(0)  # noqa: NPY002 - rliable draws its bootstrap from numpy's global generator
     sc = fe.get_scenario(SCENARIO)
@@ -101,8 +92,8 @@ def main() -> int:
         c = np.array([x[0] for x in per])                                 # (runs, episodes)
         free = np.array([x[1] for x in per])
         costs[config] = c
-        iqm = _interval(c / ref, metrics.aggregate_iqm)
-        diff = _interval(c - ref, np.mean)
+        iqm = stratified_interval(c / ref, metrics.aggregate_iqm)
+        diff = stratified_interval(c - ref, np.mean)
         steps = json.loads((runs[0] / "meta.json").read_text())["steps"]
         table.append(f"| {name} | {len(runs)} | {steps:,} | {iqm[0]:.3g} [{iqm[1]:.3g}, {iqm[2]:.3g}] | "
                      f"{diff[0]:+.4g} [{diff[1]:+.4g}, {diff[2]:+.4g}] | {free.mean():.0%} | "
@@ -114,7 +105,7 @@ def main() -> int:
     if len(costs) == 2:
         a, b = costs["ppo_free"], costs["ppo_free_mappo"]
         k = min(len(a), len(b))
-        d = _interval(b[:k] - a[:k], np.mean)
+        d = stratified_interval(b[:k] - a[:k], np.mean)
         lines += ["", f"MAPPO − IPPO, paired by training seed (0–{k - 1}) and episode: {d[0]:+.4g} "
                   f"[{d[1]:+.4g}, {d[2]:+.4g}] in Σ J_i."]
     lines += ["", "Each player's mean J_i (learned policies: over their training seeds and the episodes):", "",

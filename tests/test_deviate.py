@@ -125,3 +125,33 @@ def test_a_deviate_run_trains_evaluates_and_acts_as_in_training(tmp_path):
     act, _ = policy.model.predict(policy._normalize(obs), deterministic=True)
     np.testing.assert_array_equal(step.u[:, 9], np.clip(coop(state)[:, 9] + 0.5 * np.asarray(act, float),
                                                         -sc.u_max, sc.u_max))
+
+
+def test_a_team_observing_deviator_sees_its_copys_state_in_the_teams_frame(tmp_path):
+    from train.features import critic_features
+
+    local = FormationSB3VecEnv(SID, 2, mode="deviate", deviator=5, seed=4)
+    team = FormationSB3VecEnv(SID, 2, mode="deviate", deviator=5, seed=4, observation="team")
+    o_local, o_team = local.reset(), team.reset()
+    feats = critic_features(team.states(), team._ep.core.layout, team.scenario.formation.leader)[5::10]
+    np.testing.assert_array_equal(o_team, np.concatenate([o_local, feats], axis=1))
+    assert team.observation_space.shape == (o_team.shape[1],)
+    with pytest.raises(fe.InvalidArgumentError, match="observation"):
+        FormationSB3VecEnv(SID, 1, mode="joint", observation="team")
+    with pytest.raises(fe.InvalidArgumentError, match="observation"):
+        TrainConfig(scenario=SID, mode="joint", observation="team")
+    with pytest.raises(fe.InvalidArgumentError, match="observation"):
+        TrainConfig(scenario=SID, mode="deviate", deviator=1, observation="state")
+    cfg = TrainConfig(scenario=SID, mode="deviate", deviator=5, observation="team", num_envs=2, total_steps=64,
+                      eval_every=64, checkpoint_every=64, eval_seeds=[10_000], algo_kwargs={"n_steps": 32,
+                                                                                           "batch_size": 64})
+    train(cfg, tmp_path / "run", progress=False)
+    policy = TrainedPolicy(fe.get_scenario(SID), tmp_path / "run" / "model.zip")
+    venv = FormationSB3VecEnv(SID, 1, mode="deviate", deviator=5, seed=3, observation="team")
+    obs = venv.reset()
+    state = venv.states()
+    act, _ = policy.model.predict(policy._normalize(obs), deterministic=True)
+    sc = fe.get_scenario(SID)
+    ref = fe.make_policy(sc.reference_policy, sc)(state)
+    np.testing.assert_array_equal(policy.act(state).u[:, 5], np.clip(ref[:, 5] + 2.0 * np.asarray(act, float),
+                                                                      -sc.u_max, sc.u_max))

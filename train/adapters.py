@@ -26,6 +26,9 @@ Modes
     that raises this return lowers the deviator's J_i against the others' reference laws: a
     lower bound on the exploitability of the reference as a Nash equilibrium of the episode
     (:mod:`formation_env.control.exploitability` gives the exact one where the game is LQ).
+    With ``observation="team"`` the deviator also observes its copy's state in the team's frame
+    (:func:`train.features.critic_features`): the Markov state of the game, which a best
+    response may need (its local observation does not hold its neighbours' neighbours).
 ``shared``
     Parameter sharing: one sub-env per vehicle of every copy (B N of them), each observing
     its local observation (:mod:`formation_env.envs.observations`), acting with its own
@@ -73,7 +76,7 @@ from .objective import REWARDS, training_reward
 MODES = ("joint", "residual", "shared", "deviate")
 #: the modes whose action is a correction to the reference controller's command
 RESIDUAL_MODES = ("residual", "deviate")
-OBSERVATIONS = ("local", "state")
+OBSERVATIONS = ("local", "state", "team")
 
 
 class FormationSB3VecEnv(VecEnv):
@@ -98,7 +101,8 @@ class FormationSB3VecEnv(VecEnv):
     seed : int
         Copy r's first episode is seeded ``seed + r``.
     observation : {"local", "state"}
-        What a joint or residual policy observes (``shared`` and ``deviate``: always local).
+        What a joint or residual policy observes (``shared``: always local); ``deviate`` mode:
+        ``"local"`` or ``"team"`` (see the module docstring).
     reward : {"cost", "log_cost"}
         The training reward (see the module docstring).
     reset_seeds : list of int, optional
@@ -118,9 +122,9 @@ class FormationSB3VecEnv(VecEnv):
                  critic_state: bool = False, deviator: int | None = None, **options) -> None:
         if mode not in MODES:
             raise InvalidArgumentError(f"mode must be one of {MODES}, got {mode!r}")
-        if observation not in OBSERVATIONS or (mode in ("shared", "deviate") and observation != "local"):
-            raise InvalidArgumentError(f"observation must be one of {OBSERVATIONS} ('local' in shared and deviate "
-                                       f"modes), got {observation!r}")
+        allowed = {"shared": ("local",), "deviate": ("local", "team")}.get(mode, ("local", "state"))
+        if observation not in allowed:
+            raise InvalidArgumentError(f"observation must be one of {allowed} in mode {mode!r}, got {observation!r}")
         self.observation = observation
         if critic_state and mode != "shared":
             raise InvalidArgumentError(f"critic_state (a centralised critic per vehicle) needs mode 'shared', "
@@ -163,8 +167,9 @@ class FormationSB3VecEnv(VecEnv):
             #: where the actor's part of an observation ends (the critic's part follows, if any)
             self.local_dim = obs_dim
             obs_dim += critic_dim(self._ep.core.layout) if critic_state else 0
-        elif mode == "deviate":   # its own observation and its own reference command
+        elif mode == "deviate":   # its own observation and its own reference command (and the team's state)
             obs_dim, act_dim, n = self._ep.obs_layout.dim + self.m, self.m, self.B
+            obs_dim += critic_dim(self._ep.core.layout) if observation == "team" else 0
         else:
             obs_dim = self._ep.core.layout.dim if observation == "state" else self.N * self._ep.obs_layout.dim
             obs_dim += self.N * self.m if mode == "residual" else 0          # the reference's command
@@ -318,8 +323,11 @@ class FormationSB3VecEnv(VecEnv):
     def _observe(self) -> np.ndarray:
         if self.mode == "deviate":
             i, u_ref = self.deviator, self._ep.infos["reference_action"]
-            return np.concatenate([self._ep.local_observations()[:, i],
-                                   reference_features(u_ref[:, i:i + 1], self.scenario.u_max)], axis=1)
+            parts = [self._ep.local_observations()[:, i], reference_features(u_ref[:, i:i + 1], self.scenario.u_max)]
+            if self.observation == "team":
+                team = critic_features(self._ep.state(), self._ep.core.layout, self.scenario.formation.leader)
+                parts.append(team[i::self.N])
+            return np.concatenate(parts, axis=1)
         if self.observation == "state":
             obs = self._ep.state().astype(np.float32)
         else:

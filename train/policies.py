@@ -71,6 +71,8 @@ class TrainedPolicy(Policy):
                 "state": self.layout.dim}["shared" if self.mode in ("shared", "deviate") else self.observation]
         if self._residual and self.meta.get("sees_reference", False):
             want += (1 if self.mode == "deviate" else self.layout.n) * self.layout.m
+        if self.mode == "deviate" and self.observation == "team":
+            want += critic_dim(self.layout)
         self._critic_state = self.meta.get("critic", "local") == "state"
         if self._critic_state:                 # MAPPO: the critic's part follows (the actor does not read it)
             want += critic_dim(self.layout)
@@ -120,6 +122,9 @@ class TrainedPolicy(Policy):
             if self.meta.get("sees_reference", False):       # runs of earlier releases did not
                 seen = nominal[:, i:i + 1] if self.mode == "deviate" else nominal
                 obs = np.concatenate([obs, reference_features(seen, lim)], axis=1)
+            if self.mode == "deviate" and self.observation == "team":
+                team = critic_features(states, self.layout, self.scenario.formation.leader)[i::N]
+                obs = np.concatenate([obs, team], axis=1)
         if self._critic_state:
             obs = np.concatenate([obs, critic_features(states, self.layout, self.scenario.formation.leader)], axis=1)
         act, _ = self.model.predict(self._normalize(obs), deterministic=True)

@@ -61,8 +61,9 @@ class TrainConfig:
     ----------
     algo : {"ppo", "sac"}
     mode : {"joint", "residual", "shared", "deviate"}
-    observation : {"local", "state"}
-        What a joint or residual policy observes (see :mod:`train.adapters`).
+    observation : {"local", "state", "team"}
+        What a joint or residual policy observes; ``"team"``: a deviator's local observation
+        with its copy's state in the team's frame (``deviate`` mode only; see :mod:`train.adapters`).
     desync_starts : bool
         Stagger the training copies: each one's first episode is truncated at a random length
         (:mod:`train.adapters`), so they do not all meet each obstacle at the same time.
@@ -179,6 +180,9 @@ class TrainConfig:
         if self.critic == "state" and (self.mode != "shared" or self.algo != "ppo"):
             raise InvalidArgumentError(f"critic 'state' (MAPPO) is shared PPO's; got algo {self.algo!r}, "
                                        f"mode {self.mode!r}")
+        if (self.observation == "team") != (self.mode == "deviate" and self.observation != "local"):
+            raise InvalidArgumentError(f"observation {self.observation!r} in mode {self.mode!r}: deviate mode "
+                                       f"observes 'local' or 'team', the others 'local' or 'state'")
         action_units.check_action_scale(self.action_scale)
         if self.deviator is not None or self.mode == "deviate":
             if self.mode != "deviate" or self.deviator is None:

@@ -242,6 +242,12 @@ class NashNSBBCPolicy(Policy):
         return self.params.safety_radius(obs_r)
 
     @property
+    def gain_axis(self) -> np.ndarray:
+        """K per axis, shape (N, 2 N): the gain :attr:`gain` repeats on every axis (the Nash gain,
+        or a subclass's, e.g. the cooperative one)."""
+        return self._K2.copy()
+
+    @property
     def gain(self) -> np.ndarray:
         """K, shape (N m, 2 N m): ``u = u_ref - K (z - z_d)``, z = [p_0, v_0, p_1, ...]."""
         return np.kron(self._K2, np.eye(self.layout.m))
