@@ -16,6 +16,7 @@ $PY scripts/free_sanity.py > /dev/null                          # docs/rl/free_s
 $PY scripts/free_stats.py > /dev/null                           # docs/rl/free_seeds.md, docs/img/rl_free_seeds.png
 $PY scripts/price_of_anarchy.py > /dev/null                     # resumes the committed rows: tables and figure
 $PY scripts/exploitability.py > /dev/null                       # docs/results/exploitability.md
+$PY scripts/exploitability_obstacles.py > /dev/null             # resumes the committed rows; the deviators: docs/img/rl_deviate.png
 { head -n 7 docs/rl/distribution.md; $PY -m train.distribution; } > /tmp/rl_docs_distribution.md   # its 7-line header kept
 mv /tmp/rl_docs_distribution.md docs/rl/distribution.md
 echo "rl_docs: regenerated; what changed against the commit:"

@@ -31,6 +31,9 @@ def read_run(folder) -> dict:
             "steps": np.array([float(r["steps"]) for r in rows]) / per,
             "game_cost": np.array([float(r["game_cost"]) for r in rows]),
             "contact_share": np.array([float(r["contact_share"]) for r in rows]),
+            # a deviate run's own cost J_i (None for the other modes)
+            "deviator_cost": (np.array([float(r["deviator_cost"]) for r in rows])
+                              if rows and "deviator_cost" in rows[0] else None),
             "wall_seconds": (np.array([float(r["wall_seconds"]) for r in rows])
                              if rows and "wall_seconds" in rows[0] else None),
             "reference": json.loads((folder / "reference.json").read_text())}
