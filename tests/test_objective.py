@@ -27,10 +27,10 @@ def test_every_shipped_config_passes_the_objective_check(path):
     cfg = _config(path)
     aim = objective.check_config(cfg)
     assert aim.passed, aim.summary()
-    if cfg.scenario == "Formation-Free-v0":
-        # the action-unit sanity benchmark (docs/rl/free_sanity.md): the LQ law alone, unpriced,
-        # on a scenario where the reference touches nothing
-        assert aim.collision_penalty == 0.0 and aim.contact_steps[aim.reference] == 0
+    if aim.collision_penalty == 0.0:
+        # unpriced only where the reference touches nothing: the action-unit sanity benchmark
+        # (docs/rl/free_sanity.md), the LQ law alone on Free
+        assert cfg.scenario == "Formation-Free-v0" and aim.contact_steps[aim.reference] == 0
         return
     # priced: one contact vehicle-step costs more than the reference's costliest episode, so
     # nothing that touches anything can return more than the reference did there
