@@ -30,13 +30,11 @@ def team_episodes(env, act) -> dict:
     while live.any():
         obs, _, done, _ = env.step(act(obs))
         inf, rew = env.step_infos, env.step_rewards          # the true rewards, whatever the training reward
-        step_cost = (inf["cost_formation"] + inf["cost_tracking"] + inf["cost_control"]).sum(axis=1)
+        per_vehicle = inf["cost_formation"] + inf["cost_tracking"] + inf["cost_control"]     # (B, N)
         ret += np.where(live, rew.sum(axis=1), 0.0)
-        cost += np.where(live, step_cost, 0.0)
+        cost += np.where(live, per_vehicle.sum(axis=1), 0.0)
         if env.mode == "deviate":
-            i = env.deviator
-            own += np.where(live, inf["cost_formation"][:, i] + inf["cost_tracking"][:, i]
-                            + inf["cost_control"][:, i], 0.0)
+            own += np.where(live, per_vehicle[:, env.deviator], 0.0)
         contact |= live & (inf["obstacle_contact"] | inf["vehicle_contact"]).any(axis=1)
         live &= ~done.reshape(B, n_per)[:, 0]
     out = {"team_return": float(ret.mean()), "game_cost": float(cost.mean()),

@@ -33,6 +33,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 import formation_env as fe
 from formation_env._validate import flag, integer, positive, text
+from formation_env.control.registry import check_policy_spec
 from formation_env.errors import ArgumentTypeError, FormationEnvError, InvalidArgumentError
 from formation_env.progress import Progress
 
@@ -191,7 +192,7 @@ class TrainConfig:
             n = fe.get_scenario(self.scenario).formation.n_vehicles
             integer("deviator", self.deviator, low=0, high=n - 1)
         if self.reference is not None:
-            fe.make_policy(text("reference", self.reference), fe.get_scenario(self.scenario))  # unknown: fails now
+            check_policy_spec(text("reference", self.reference))       # an unknown name fails now
         if self.mode in RESIDUAL_MODES and self.action_scale != "reference":
             raise InvalidArgumentError(f"action_scale {self.action_scale!r}: a residual's unit is residual_scale "
                                        f"(leave action_scale out in residual mode)")
