@@ -4,16 +4,19 @@ Hypothesis draws values of every kind (NaN, infinities, huge and negative number
 strings, None, complex numbers, lists, arrays of odd shapes and dtypes) for each field of the
 task's building blocks, the environments' options, actions and seeds. Each example must end
 in one of the package's errors or in finite numbers; anything else (another exception, NaN, a
-hang past the deadline) fails.
+hang past ``guards.HANG`` seconds) fails. Wall-clock deadlines per example are off: this machine is
+noisy and speed is for the benchmarks; only a hang is a failure.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import signal
 import warnings
 
 import numpy as np
 import pytest
+from guards import no_hang
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -22,7 +25,7 @@ import formation_env as fe
 from formation_env.errors import FormationEnvError
 
 SCENARIO = "Formation-StaticObstacle-v0"
-FAST = settings(max_examples=60, deadline=2000, suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 scalars = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**12, 10**12), st.booleans(),
@@ -34,14 +37,15 @@ anything = st.one_of(scalars, st.lists(scalars, max_size=3), st.tuples(scalars, 
 
 def taken_or_refused(fn, check=None):
     """``fn()`` returns (then ``check`` of its value must hold) or raises a package error."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            value = fn()
-        except FormationEnvError:
-            return None
-    if check is not None:
-        check(value)
+    with no_hang():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                value = fn()
+            except FormationEnvError:
+                return None
+        if check is not None:
+            check(value)
     return value
 
 
@@ -160,7 +164,7 @@ actions = st.one_of(
 )
 
 
-@settings(max_examples=150, deadline=1000)
+@settings(max_examples=150, deadline=None)
 @given(action=actions)
 def test_vector_env_actions(action):
     VEC.reset(seed=0)
@@ -172,7 +176,7 @@ def test_vector_env_actions(action):
     taken_or_refused(lambda: VEC.step(action), check)
 
 
-@settings(max_examples=100, deadline=1000)
+@settings(max_examples=100, deadline=None)
 @given(action=st.one_of(actions, st.lists(anything, max_size=3)))
 def test_pettingzoo_actions(action):
     ENV.reset(seed=0)
@@ -184,7 +188,7 @@ def test_pettingzoo_actions(action):
     taken_or_refused(lambda: ENV.step({a: action for a in ENV.agents}), check)
 
 
-@settings(max_examples=100, deadline=1000)
+@settings(max_examples=100, deadline=None)
 @given(seed=st.one_of(anything, st.integers(-5, 2**70), st.lists(st.integers(-3, 5), min_size=2, max_size=2)))
 def test_seeds(seed):
     taken_or_refused(lambda: ENV.reset(seed=seed), lambda out: finite(list(out[0].values())))
@@ -198,3 +202,13 @@ def test_a_circle_too_tight_to_turn_is_refused_not_turned_into_nan():
     with pytest.raises(fe.InvalidArgumentError, match="centripetal acceleration"):
         fe.Circle(np.zeros(2), 1e-3, 100.0)             # 1e5 rad/s is allowed, 1e7 m/s^2 is not
     assert np.isfinite(fe.Circle(np.zeros(2), 1e-3, 1.0)(np.linspace(0, 40, 9))[0]).all()
+
+
+def test_the_hang_guard_fails_a_call_that_hangs_and_lets_nested_calls_through():
+    import time
+
+    with pytest.raises(TimeoutError, match="hung"):
+        with no_hang(0.2):
+            time.sleep(5)
+    assert signal.getitimer(signal.ITIMER_REAL)[0] == 0      # the timer is cleared after
+    assert taken_or_refused(lambda: taken_or_refused(lambda: 3)) == 3
