@@ -302,3 +302,40 @@ def test_a_compile_without_a_cache_is_announced_once(tmp_path, monkeypatch, caps
     monkeypatch.setattr(jit, "_announced", set())
     jit.announce_compile(Kernel)                         # cached on disk: nothing to say
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("thesis", [False, True], ids=["default", "thesis level"])
+@pytest.mark.parametrize("compiled", [True, False], ids=["jit", "python"])
+def test_the_smooth_layers_screen_passes_only_rows_the_full_layer_leaves_alone(compiled, thesis):
+    """The kernel's shortcut decides nothing: a row its screen (``_nothing_binds``) passes comes
+    out of the full layer unchanged (the nominal command, no task in charge, no side kept), and
+    ``smooth_command`` gives the full layer's bits on every row. The screen passes most clear
+    rows, so it saves work; the rows drawn also include many the layer changes."""
+    from formation_env.compiled import smooth_nsb as kern
+    from formation_env.control.nsb_smooth import ENCLOSING_PULL, NEWTON_STEPS
+
+    plain = (lambda f: f) if compiled else (lambda f: getattr(f, "py_func", f))
+    screen, full, command = plain(kern._nothing_binds), plain(kern._full_command), plain(kern.smooth_command)
+    rng = np.random.default_rng(int(thesis))
+    N, K, m = 6, 3, 2
+    I, J = (x.astype(np.int64) for x in np.triu_indices(N, 1))
+    k_p, k_d, gap, vdist = 4.0, 4.0, 0.5, 0.5
+    passed = changed = 0
+    for _ in range(300):
+        p = rng.normal(size=(N, m)) * rng.choice([0.4, 3.0, 6.0])
+        v, u = rng.normal(size=(1, m)) + 0.1 * rng.normal(size=(N, m)), 0.3 * rng.normal(size=(N, m))
+        obs_p, obs_v = rng.uniform(-1, 1, (K, m)) * rng.choice([8.0, 30.0]), rng.normal(size=(K, m)) * 0.3
+        present, d = rng.random(K) < 0.8, rng.uniform(0.5, 2.0, K)
+        side_prev = rng.choice([-1.0, 0.0, 1.0], (N, K + N))
+        settings = (k_p, k_d, thesis, 0.5, 1e4, 100.0, True, gap, True, vdist, I, J, ENCLOSING_PULL, NEWTON_STEPS)
+        out, active, side = full(p, v, u, obs_p, obs_v, present, d, side_prev, *settings)
+        untouched = np.array_equal(out, u) and not active.any() and not side.any()
+        if screen(p, v, u, obs_p, obs_v, present, d, k_p, k_d, True, gap, vdist, I, J):
+            assert untouched
+            passed += 1
+        changed += not untouched
+        got = np.empty((N, m)), np.empty((N, K + N), np.bool_), side_prev.copy()
+        command(p, v, u, obs_p, obs_v, present, d, side_prev, *settings, *got)
+        for a, b in zip(got, (out, active, side), strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert passed >= 60 and changed >= 60, (passed, changed)

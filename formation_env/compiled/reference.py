@@ -23,14 +23,33 @@ from .smooth_nsb import smooth_command
 
 
 @jit
+def _error_product(p, v, pd, vd, dp, dv, shaped, gain, out):
+    """``out = K e`` per axis (N, m), ``e`` the errors to the slots (less the shaped offset).
+
+    The sum over j runs in the stacked product's order (j = 0, 1, ..., 2N - 1: vehicle j's
+    position error, then its velocity error) for every (i, c), whatever the loop nest.
+    """
+    N, m = p.shape
+    out[:, :] = 0.0
+    for j in range(N):
+        for c in range(m):
+            ep = (p[j, c] - pd[j, c]) - dp[c] if shaped else p[j, c] - pd[j, c]
+            ev = (v[j, c] - vd[j, c]) - dv[c] if shaped else v[j, c] - vd[j, c]
+            for i in range(N):
+                out[i, c] += gain[i, 2 * j] * ep
+                out[i, c] += gain[i, 2 * j + 1] * ev
+
+
+@jit
 def policy_row(p, v, pd, vd, a_ref, obs_p, obs_v, present, d, side, dp, dv, gain, fs, ints, I, J,
-               u, u_nash, act, sat, tasks):
-    """One row's command: fills ``u``, ``u_nash`` (N, m), ``act``, ``sat`` (N,), ``tasks`` (N, T).
+               u, u_nash, act, sat, tasks, side_new, da):
+    """One row's command: fills ``u``, ``u_nash`` (N, m), ``act``, ``sat`` (N,), ``tasks`` (N, T),
+    the new kept sides ``side_new`` and, in leader mode, the shaped reference's acceleration
+    offset ``da`` (m,) (zero otherwise).
 
     ``side`` is the kept sides handed on from the last step ((N, K + V); (1, K) in leader
-    mode, the reference's), ``dp``, ``dv`` (m,) the shaped reference's offset now (leader
-    mode). Returns the new kept sides and, in leader mode, the shaped reference's
-    acceleration offset ``da`` (m,) (zero otherwise).
+    mode, the reference's); ``side_new`` has its shape and may be ``side`` itself (it is read
+    first). ``dp``, ``dv`` (m,) are the shaped reference's offset now (leader mode).
     """
     N, m = p.shape
     mode, leader, broadcast, saturate = ints[0], ints[1], ints[2], ints[3]
@@ -38,16 +57,17 @@ def policy_row(p, v, pd, vd, a_ref, obs_p, obs_v, present, d, side, dp, dv, gain
     kp_ref, u_max, k_p, k_d, min_slide, w_obs, w_veh, gap, vdist, pull = (
         fs[0], fs[1], fs[2], fs[3], fs[4], fs[5], fs[6], fs[7], fs[8], fs[10])
     newton = ints[7]
-    da = np.zeros(m)
+    da[:] = 0.0
     act[:] = False
     sat[:] = False
     tasks[:, :] = False
     if mode == 0:                                          # the zero floor
         u[:, :] = 0.0
         u_nash[:, :] = 0.0
-        return side, da
-    ff = np.empty((N, m))
-    if mode == 3:                                          # NSB shapes the formation's reference
+        side_new[:, :] = side
+        return
+    shaped = mode == 3
+    if shaped:                                             # NSB shapes the formation's reference
         kd_ref = 2 * kp_ref ** 0.5
         a_nom = np.empty((1, m))
         p_r = np.empty((1, m))
@@ -56,55 +76,67 @@ def policy_row(p, v, pd, vd, a_ref, obs_p, obs_v, present, d, side, dp, dv, gain
             a_nom[0, c] = a_ref[c] - kp_ref * dp[c] - kd_ref * dv[c]
             p_r[0, c] = pd[leader, c] + dp[c]
             v_r[0, c] = vd[leader, c] + dv[c]
-        a_r, act_r, side = smooth_command(p_r, v_r, a_nom, obs_p, obs_v, present, d, side, k_p, k_d, thesis,
-                                          min_slide, w_obs, w_veh, enclose, gap, team_sides, -1.0, I[:0], J[:0], pull,
-                                          newton)
+        a_r = np.empty((1, m))
+        act_r = np.empty((1, side.shape[1]), np.bool_)
+        smooth_command(p_r, v_r, a_nom, obs_p, obs_v, present, d, side, k_p, k_d, thesis, min_slide, w_obs, w_veh,
+                       enclose, gap, team_sides, -1.0, I[:0], J[:0], pull, newton, a_r, act_r, side_new)
         for c in range(m):
             da[c] = a_r[0, c] - a_ref[c]
-        for i in range(N):
-            for c in range(m):
-                ff[i, c] = a_r[0, c] if (broadcast or i == leader) else a_ref[c]
         tasks[leader] = act_r[0]
         act[leader] = act_r[0].any()
+        _error_product(p, v, pd, vd, dp, dv, True, gain, u_nash)
+        for i in range(N):                                 # u_nash = ff - K e
+            for c in range(m):
+                u_nash[i, c] = (a_r[0, c] if (broadcast or i == leader) else a_ref[c]) - u_nash[i, c]
     else:
+        _error_product(p, v, pd, vd, dp, dv, False, gain, u_nash)
         for i in range(N):
-            ff[i] = a_ref
-    e = np.empty((2 * N, m))
-    for i in range(N):
-        for c in range(m):
-            e[2 * i, c] = (p[i, c] - pd[i, c]) - dp[c] if mode == 3 else p[i, c] - pd[i, c]
-            e[2 * i + 1, c] = (v[i, c] - vd[i, c]) - dv[c] if mode == 3 else v[i, c] - vd[i, c]
-    for i in range(N):                                     # u_nash = ff - K e, per axis
-        for c in range(m):
-            s = 0.0
-            for j in range(2 * N):
-                s += gain[i, j] * e[j, c]
-            u_nash[i, c] = ff[i, c] - s
+            for c in range(m):
+                u_nash[i, c] = a_ref[c] - u_nash[i, c]
     if mode == 2:                                          # every vehicle through the smooth layer
-        out, on, side = smooth_command(p, v, u_nash, obs_p, obs_v, present, d, side, k_p, k_d, thesis, min_slide,
-                                       w_obs, w_veh, enclose, gap, team_sides, vdist, I, J, pull, newton)
-        u[:, :] = out
-        tasks[:, :] = on
+        smooth_command(p, v, u_nash, obs_p, obs_v, present, d, side, k_p, k_d, thesis, min_slide, w_obs, w_veh,
+                       enclose, gap, team_sides, vdist, I, J, pull, newton, u, tasks, side_new)
         for i in range(N):
-            act[i] = on[i].any()
+            act[i] = tasks[i].any()
     else:
         u[:, :] = u_nash
+        if not shaped:
+            side_new[:, :] = side
     if saturate:
         for i in range(N):
             for c in range(m):
                 if abs(u[i, c]) > u_max:
                     sat[i] = True
                 u[i, c] = min(max(u[i, c], -u_max), u_max)
-    return side, da
 
 
 @jit
-def policy_rows(p, v, pd, vd, a_ref, obs_p, obs_v, present, d, side_in, dp, dv, gain, fs, ints, I, J,
-                u, u_nash, act, sat, tasks, side_out, da):
-    """:func:`policy_row` on every row of a batch (arrays with a leading B; ``side_out``, ``da`` filled)."""
-    for b in range(p.shape[0]):
-        side, da_b = policy_row(p[b], v[b], pd[b], vd[b], a_ref[b], obs_p[b], obs_v[b], present[b], d[b],
-                                side_in[b], dp[b], dv[b], gain, fs, ints, I, J, u[b], u_nash[b], act[b], sat[b],
-                                tasks[b])
-        side_out[b] = side
-        da[b] = da_b
+def policy_rows(state, n, m, k, d, side_in, dp, dv, gain, fs, ints, I, J, u, u_nash, act, sat, tasks, side_out, da):
+    """:func:`policy_row` on every row of packed states ``state`` (B, dim) (the layout of
+    :class:`~formation_env.sim.state.StateLayout`: n vehicles, m axes, k obstacle slots); the
+    other arrays have a leading B. Each row is copied into one set of contiguous buffers (no
+    views of strided columns, no copies of the whole batch).
+    """
+    zs = 2 * n * m
+    ob0 = 2 * zs + m
+    w = 2 * m + 2
+    p, v, pd, vd = np.empty((n, m)), np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
+    a_ref = np.empty(m)
+    obs_p, obs_v, present = np.empty((k, m)), np.empty((k, m)), np.empty(k, np.bool_)
+    for b in range(state.shape[0]):
+        row = state[b]
+        for i in range(n):
+            for c in range(m):
+                p[i, c] = row[2 * m * i + c]
+                v[i, c] = row[2 * m * i + m + c]
+                pd[i, c] = row[zs + 2 * m * i + c]
+                vd[i, c] = row[zs + 2 * m * i + m + c]
+        for c in range(m):
+            a_ref[c] = row[2 * zs + c]
+        for j in range(k):
+            for c in range(m):
+                obs_p[j, c] = row[ob0 + w * j + c]
+                obs_v[j, c] = row[ob0 + w * j + m + c]
+            present[j] = row[ob0 + w * j + 2 * m + 1] > 0.5
+        policy_row(p, v, pd, vd, a_ref, obs_p, obs_v, present, d[b], side_in[b], dp[b], dv[b], gain, fs, ints, I, J,
+                   u[b], u_nash[b], act[b], sat[b], tasks[b], side_out[b], da[b])

@@ -82,9 +82,8 @@ def _episodes(p0, v0, p_tab, v_tab, a_tab, obs_p, obs_v, present, d, gain, t, dt
                 h = t[k] - t[k - 1]
                 for c in range(m):
                     dp[c], dv[c] = dp[c] + h * dv[c] + (0.5 * h * h) * da[c], dv[c] + h * da[c]
-            side, da = policy_row(p, v, pd, vd, a_tab[k], obs_p[b, k], obs_v[b], present[b, k], d[b],
-                                  side, dp, dv, gain, fs, ints, I, J, u, un_h[k, b], act_h[k, b], sat_h[k, b],
-                                  task_h[k, b])
+            policy_row(p, v, pd, vd, a_tab[k], obs_p[b, k], obs_v[b], present[b, k], d[b], side, dp, dv, gain, fs,
+                       ints, I, J, u, un_h[k, b], act_h[k, b], sat_h[k, b], task_h[k, b], side, da)
             if mode >= 2:
                 side_h[k, b] = side
             offset_h[k, b, 0] = dp

@@ -347,15 +347,103 @@ def solve(u0, r_o, b_o, weight_o, r_v, b_v, I, J, w_v, newton_steps):
 
 
 @jit
+def _l1(x, i):
+    """``sum_c |x[i, c]|``, an upper bound of ``|x[i]|`` that needs no root."""
+    s = abs(x[i, 0])
+    for c in range(1, x.shape[1]):
+        s = s + abs(x[i, c])
+    return s
+
+
+@jit
+def _cannot_bind(p, v, i, c_p, c_v, j, d, u_bound, k_p, k_d):
+    """True when the task of vehicle ``i`` about point ``j`` of (``c_p``, ``c_v``) surely neither
+    pushes nor binds for any command of size at most ``u_bound`` (False decides nothing).
+
+    Its least ``r^T q''`` is ``b = k_p (d - sigma) - k_d sigma' - centripetal`` (or
+    ``k_p (d - sigma)``), at most ``k_p (d - sigma) + k_d |q'|``; ``r^T u >= -|u|``. So
+    ``k_p (sigma - d) > k_d |q'| + |u|``, with a margin far above rounding, gives ``b < r^T u``.
+    """
+    s2 = 0.0
+    v2 = 0.0
+    qd1 = 0.0
+    for c in range(p.shape[1]):
+        q = p[i, c] - c_p[j, c]
+        qd = v[i, c] - c_v[j, c]
+        s2 += q * q
+        v2 += qd * qd
+        qd1 += abs(qd)
+    sigma = math.sqrt(s2)
+    reach = k_d * qd1 + u_bound
+    margin = 1e-9 * (1.0 + k_p * (sigma + d) + reach + v2 / max(sigma, 1e-12))
+    return k_p * (sigma - d) > reach + margin
+
+
+@jit
+def _nothing_binds(p, v, u_nom, obs_p, obs_v, present, d, k_p, k_d, enclose, cluster_gap, vehicle_distance, I, J):
+    """A sufficient test that :func:`smooth_command` returns ``u_nom`` unchanged, no task in charge
+    and no side kept: no clusters, and every task far enough that it can neither push nor bind.
+
+    Most rows of a batch pass it (vehicles clear of every obstacle and of each other); for them
+    the layer's arrays are never built. False decides nothing: the full layer runs.
+    """
+    if not (k_p > 0.0 and k_d >= 0.0):
+        return False
+    N = p.shape[0]
+    K = obs_p.shape[0]
+    if enclose and K > 1:                      # a cluster adds enclosing tasks: the full layer
+        for k in range(K):
+            for j in range(k + 1, K):
+                if present[k] and present[j] and not _dist(obs_p, k, obs_p, j) >= d[k] + d[j] + cluster_gap:
+                    return False
+    for i in range(N):
+        u_i = _l1(u_nom, i)
+        if not math.isfinite(u_i):
+            return False
+        for k in range(K):
+            if present[k] and not _cannot_bind(p, v, i, obs_p, obs_v, k, d[k], u_i, k_p, k_d):
+                return False
+    if vehicle_distance >= 0:
+        m = p.shape[1]
+        for k in range(I.shape[0]):
+            du = 0.0
+            for c in range(m):
+                du += abs(u_nom[I[k], c] - u_nom[J[k], c])
+            if not _cannot_bind(p, v, I[k], p, v, J[k], vehicle_distance, du, k_p, k_d):
+                return False
+    return True
+
+
+@jit
 def smooth_command(p, v, u_nom, obs_p, obs_v, present, d, side_prev, k_p, k_d, thesis, min_slide,
                    obstacle_weight, vehicle_weight, enclose, cluster_gap, team_sides, vehicle_distance, I, J,
-                   enclosing_pull, newton_steps):
-    """One row's commands (N, m), binding tasks (N, K + V) and kept sides (N, K + V).
+                   enclosing_pull, newton_steps, u_out, active_out, side_out):
+    """One row's commands ``u_out`` (N, m), binding tasks ``active_out`` (N, K + V) and kept sides
+    ``side_out`` (N, K + V), filled (``side_out`` may be ``side_prev`` itself: it is read first).
 
     ``vehicle_distance < 0``: vehicles are not obstacles of one another (V = 0), else V = N
     and ``I``, ``J`` are the pairs ``i < j`` in ``np.triu_indices`` order. ``enclosing_pull`` and
     ``newton_steps`` are the array module's ``ENCLOSING_PULL`` and ``NEWTON_STEPS``.
     """
+    if _nothing_binds(p, v, u_nom, obs_p, obs_v, present, d, k_p, k_d, enclose, cluster_gap, vehicle_distance,
+                      I, J):
+        u_out[:, :] = u_nom
+        active_out[:, :] = False
+        side_out[:, :] = 0.0
+        return
+    u, active, side = _full_command(p, v, u_nom, obs_p, obs_v, present, d, side_prev, k_p, k_d, thesis, min_slide,
+                                    obstacle_weight, vehicle_weight, enclose, cluster_gap, team_sides,
+                                    vehicle_distance, I, J, enclosing_pull, newton_steps)
+    u_out[:, :] = u
+    active_out[:, :] = active
+    side_out[:, :] = side
+
+
+@jit
+def _full_command(p, v, u_nom, obs_p, obs_v, present, d, side_prev, k_p, k_d, thesis, min_slide,
+                  obstacle_weight, vehicle_weight, enclose, cluster_gap, team_sides, vehicle_distance, I, J,
+                  enclosing_pull, newton_steps):
+    """:func:`smooth_command` in full: every task built, pushed, checked and solved."""
     N, m = p.shape
     K = obs_p.shape[0]
     V = N if vehicle_distance >= 0 else 0

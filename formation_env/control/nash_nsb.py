@@ -388,14 +388,15 @@ class NashNSBBCPolicy(Policy):
         self._mem = mem
         return PolicyStep(u=u, u_nominal=u_nash, safety_active=nsb_active, saturated=saturated,
                           task_active=tasks)
+
     def _act_compiled(self, arr, T, gain, fs, ints, I, J) -> PolicyStep:
         """``_act`` by the compiled kernel: the same law and memory, every row in one call."""
         from ..compiled.reference import policy_rows
 
-        s = self.layout.unpack(arr)
-        mem = self._memory(s["t"])
-        B, N, m, K = arr.shape[0], self.layout.n, self.layout.m, self.layout.k
-        d = self.params.safety_radius(s["obs_r"])
+        lay = self.layout
+        B, N, m, K = arr.shape[0], lay.n, lay.m, lay.k
+        mem = self._memory(arr[:, -1])
+        d = self.params.safety_radius(lay.unpack(arr)["obs_r"])
         d = np.zeros((B, K)) if d is None else np.ascontiguousarray(d, dtype=float)
         leader = self.avoid == "leader"
         side_in = np.ascontiguousarray(mem["ref_side_in"] if leader else mem["side_in"])
@@ -403,8 +404,7 @@ class NashNSBBCPolicy(Policy):
         act, sat, tasks = np.empty((B, N), bool), np.empty((B, N), bool), np.empty((B, N, T), bool)
         side_out, da = np.empty_like(side_in), np.empty((B, m))
         c = np.ascontiguousarray
-        policy_rows(c(s["p"]), c(s["v"]), c(s["p_d"]), c(s["v_d"]), c(s["a_ref"]), c(s["obs_p"]), c(s["obs_v"]),
-                    c(s["obs_present"]), d, side_in, c(mem["dp"]), c(mem["dv"]), gain, fs, ints, I, J,
+        policy_rows(c(arr, dtype=float), N, m, K, d, side_in, c(mem["dp"]), c(mem["dv"]), gain, fs, ints, I, J,
                     u, u_nash, act, sat, tasks, side_out, da)
         if leader:
             mem["da"], mem["ref_side_out"] = da, side_out
