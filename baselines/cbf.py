@@ -94,6 +94,21 @@ class CBFSafetyFilter:
         self._daqp = _solver()
         #: largest slack of the last call, per batch row (0 when every barrier was met)
         self.last_slack = np.zeros(0)
+        self._index_sets = {}
+
+    def _indices(self, N: int, K: int):
+        """The barriers' index arrays for N vehicles and K obstacle slots, built once per (N, K):
+        vehicle and obstacle of each vehicle-obstacle barrier, the pairs ``i < j``, each barrier's
+        number of accelerations it involves, and the ``i, j`` that :meth:`_candidates` returns."""
+        if (N, K) not in self._index_sets:
+            vi, ob = np.repeat(np.arange(N), K), np.tile(np.arange(K), N)
+            pi, pj = np.triu_indices(N, 1)
+            reach = np.concatenate([np.ones(vi.size), np.full(pi.size, 2.0)])
+            sets = (vi, ob, pi, pj, reach, np.concatenate([vi, pi]), np.concatenate([ob, -pj - 1]))
+            for a in sets:
+                a.flags.writeable = False          # shared by every call: nobody may change them
+            self._index_sets[N, K] = sets
+        return self._index_sets[N, K]
 
     def barriers(self, p, v, obs_p, obs_v, obs_r, obs_present) -> list[tuple]:
         """The barriers of one state that can bind: ``(i, j, n, b)`` meaning ``n^T a_rel >= b``.
@@ -115,12 +130,10 @@ class CBFSafetyFilter:
         then every pair of vehicles ``i < j``."""
         P, sc = self.params, self.scenario
         rv, (B, N, m), K = sc.vehicle_radius, p.shape, obs_p.shape[1]
-        vi, ob = np.repeat(np.arange(N), K), np.tile(np.arange(K), N)
-        pi, pj = np.triu_indices(N, 1)
+        vi, ob, pi, pj, reach, i_all, j_all = self._indices(N, K)
         d = np.concatenate([p[:, vi] - obs_p[:, ob], p[:, pi] - p[:, pj]], axis=1)
         w = np.concatenate([v[:, vi] - obs_v[:, ob], v[:, pi] - v[:, pj]], axis=1)
         D = np.concatenate([obs_r[:, ob] + rv + P.margin, np.full((B, pi.size), 2 * rv + P.vehicle_margin)], axis=1)
-        reach = np.concatenate([np.ones(vi.size), np.full(pi.size, 2.0)])
         dist = np.sqrt(np.sum(d * d, axis=-1))
         n = d / np.maximum(dist, 1e-12)[..., None]
         closing = -np.sum(n * w, axis=-1)
@@ -130,7 +143,7 @@ class CBFSafetyFilter:
         present = np.broadcast_to(present[:, None] if present.ndim == 2 else present, (B, N, K)).reshape(B, N * K)
         keep = np.concatenate([present, np.ones((B, pi.size), bool)], axis=1)
         keep &= b > -reach * np.sqrt(m) * sc.u_max      # otherwise no admissible acceleration violates it
-        return np.concatenate([vi, pi]), np.concatenate([ob, -pj - 1]), n, b, keep
+        return i_all, j_all, n, b, keep
 
     def filter(self, p, v, obs_p, obs_v, obs_r, obs_present, u_nom) -> tuple[np.ndarray, float]:
         """Safe accelerations (N, m) of one state and the largest slack used."""

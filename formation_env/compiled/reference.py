@@ -10,8 +10,10 @@ the controllers can call them.
 the array code's order: in leader mode the shaped reference through the smooth layer, the
 Nash product ``ff - K e`` per axis, in ``"all"`` mode every vehicle through the smooth layer,
 then saturation. The episode loop (:mod:`.rollout`) calls it every step; the reference's
-``act`` calls :func:`policy_rows` for a batch of states. The memory (kept sides, and in
-leader mode the shaped reference's offset) is the caller's: it goes in and comes out.
+``act`` calls :func:`policy_rows` for a batch of packed states. The memory (kept sides, and in
+leader mode the shaped reference's offset) is the caller's: it goes in, and the new one is
+written to the caller's arrays, like every output (a row allocates nothing unless its smooth
+layer has a task near: :func:`~.smooth_nsb.smooth_command`'s screen).
 """
 
 from __future__ import annotations

@@ -1,0 +1,97 @@
+"""Where the compiled reference's time goes at B = 4,096: its batched call with parts switched off.
+
+    .venv/bin/python benchmarks/reference_kernel_parts.py [--repeats 5] [--out FILE.txt]
+
+The states are those of the throughput benchmark's reference loop (``Formation-MovingObstacle-v0``,
+the vector env driven by ``NashNSBBCPolicy``) after 30 steps, when no row has a task near. The
+kernel (:func:`formation_env.compiled.reference.policy_rows`) is timed on them with the
+controller's own settings, then with one part removed at a time: the vehicle pairs
+(``vehicle_safety_distance`` off), the smooth layer (the Nash product only), everything (the
+zero floor: the loop over rows, the copies of each row and the outputs). Each line is the median
+of ``repeats`` medians of 30 calls, run in turn so that a slow minute of the machine hits every
+line; the per-row figure divides by B. Not a test: an ad hoc account of the controller's cost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import formation_env as fe
+from formation_env.compiled.reference import policy_rows
+
+ID = "Formation-MovingObstacle-v0"
+B = 4096
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--out", help="also write the table here")
+    args = ap.parse_args(argv)
+    if args.repeats < 1:
+        ap.error(f"--repeats must be at least 1, got {args.repeats}")
+    envs = gym.make_vec(ID, num_envs=B, vectorization_mode="vector_entry_point")
+    obs, _ = envs.reset(seed=0)
+    policy = fe.NashNSBBCPolicy(fe.get_scenario(ID))
+    for _ in range(30):
+        obs = envs.step(policy(obs))[0]
+    arr = np.asarray(obs, float)
+    T, gain, fs, ints, I, J = policy._kernel_settings()
+    lay = policy.layout
+    N, m, K = lay.n, lay.m, lay.k
+    mem = policy._memory(arr[:, -1])
+    d = np.ascontiguousarray(policy.params.safety_radius(lay.unpack(arr)["obs_r"]), dtype=float)
+    side_in = np.ascontiguousarray(mem["side_in"])
+    dp, dv = np.ascontiguousarray(mem["dp"]), np.ascontiguousarray(mem["dv"])
+    outs = [np.empty((B, N, m)), np.empty((B, N, m)), np.empty((B, N), bool), np.empty((B, N), bool),
+            np.empty((B, N, T), bool), np.empty_like(side_in), np.empty((B, m))]
+    cases = {"the full law": (2, None), "no vehicle pairs": (2, -1.0), "Nash product only": (1, None),
+             "zero floor (loop, row copies, outputs)": (0, None)}
+    settings = {}
+    for name, (mode, vdist) in cases.items():
+        i2, f2 = ints.copy(), fs.copy()
+        i2[0] = mode
+        if vdist is not None:
+            f2[8] = vdist
+        settings[name] = (f2, i2)
+        policy_rows(arr, N, m, K, d, side_in, dp, dv, gain, f2, i2, I, J, *outs)        # compiled or cached
+    call = {name: [] for name in cases}
+    whole = []
+    for _ in range(args.repeats):
+        for name, (f2, i2) in settings.items():
+            ts = []
+            for _ in range(30):
+                t0 = time.perf_counter()
+                policy_rows(arr, N, m, K, d, side_in, dp, dv, gain, f2, i2, I, J, *outs)
+                ts.append(time.perf_counter() - t0)
+            call[name].append(np.median(ts))
+        ts = []
+        for _ in range(30):
+            t0 = time.perf_counter()
+            policy(obs)
+            ts.append(time.perf_counter() - t0)
+        whole.append(np.median(ts))
+    lines = [f"B = {B}, {ID}, states after 30 steps of the reference loop; median of {args.repeats} medians "
+             "of 30 calls", "", "| kernel | ms per call | µs per row |", "|---|---:|---:|"]
+    for name in cases:
+        t = float(np.median(call[name]))
+        lines.append(f"| {name} | {1e3 * t:.2f} | {1e6 * t / B:.2f} |")
+    t = float(np.median(whole))
+    lines.append(f"| `policy(obs)`: the kernel, the memory, checking the states | {1e3 * t:.2f} | {1e6 * t / B:.2f} |")
+    text = "\n".join(lines)
+    print(text)
+    if args.out:                                       # written whole or not at all
+        tmp = f"{args.out}.tmp"
+        with open(tmp, "w") as fh:
+            fh.write(text + "\n")
+        os.replace(tmp, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
