@@ -3,7 +3,8 @@ uninterrupted run does.
 
 Each attempt is a real subprocess killed (its whole process group) after a random delay drawn
 from a fixed seed, so the kills land at start-up, while rows or checkpoints are written, and in
-between. The next attempt resumes; the last is let finish.
+between; the training run's later delays count from its first new checkpoint, so that they land
+mid-run however slow the machine is. The next attempt resumes; the last is let finish.
 """
 
 from __future__ import annotations
@@ -23,9 +24,14 @@ from formation_env.suite.evaluate import evaluate, read_rows
 GRID = ["Formation-StaticObstacle-v0", "Formation-MovingObstacle-v0"]
 
 
-def kill_at_random(cmd, delays, *, cwd=None, after=None) -> list[str]:
+def kill_at_random(cmd, delays, *, cwd=None, after=None, ready=None, patience=300.0) -> list[str]:
     """Run ``cmd`` once per delay, SIGKILL-ing it then, until an attempt ends by itself; what each
-    attempt came to ("killed" or its exit code). ``after()`` is called after each attempt."""
+    attempt came to ("killed" or its exit code). ``after()`` is called after each attempt.
+
+    With ``ready``, a delay counts from the first moment ``ready()`` holds in that attempt (polled,
+    for at most ``patience`` s), so the kill lands at a moment of the run's own progress however
+    slow the machine's start-up is that day.
+    """
     outcomes = []
     for delay in delays:
         if outcomes and outcomes[-1] != "killed":
@@ -34,6 +40,9 @@ def kill_at_random(cmd, delays, *, cwd=None, after=None) -> list[str]:
             after()
         proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                 cwd=cwd)
+        start = time.monotonic()
+        while ready is not None and proc.poll() is None and not ready() and time.monotonic() - start < patience:
+            time.sleep(0.05)
         try:
             proc.wait(timeout=delay)
             outcomes.append(str(proc.returncode))
@@ -88,11 +97,17 @@ def test_a_training_run_survives_kill_9_at_random_moments(tmp_path):
                                "algo_kwargs": {"n_steps": 128, "batch_size": 128}}))
     run = tmp_path / "run"
     rng = random.Random(1)
+    newest = lambda: checkpoints(run / "checkpoints")[-1][0] if checkpoints(run / "checkpoints") else 0  # noqa: E731
     outcomes, progress = [], []          # how each attempt ended; the newest checkpoint after each kill
-    for delay in [rng.uniform(3.0, 8.0) for _ in range(8)]:
+    # two kills at a random moment from the start (start-up, or wherever a slow machine has got to),
+    # then kills a random moment after the attempt's first new checkpoint: mid-run on any machine
+    delays = [rng.uniform(3.0, 8.0) for _ in range(2)] + [rng.uniform(0.0, 2.0) for _ in range(6)]
+    for attempt, delay in enumerate(delays):
         flag = ["--resume"] if (run / "config.json").exists() else []
+        before = newest()
+        ready = None if attempt < 2 else (lambda before=before: newest() > before)
         outcomes += kill_at_random([sys.executable, "-m", "train.run", "--config", str(cfg), "--out", str(run),
-                                    "--no-progress", *flag], [delay], cwd=os.getcwd())
+                                    "--no-progress", *flag], [delay], cwd=os.getcwd(), ready=ready)
         if outcomes[-1] != "killed":
             break
         found = checkpoints(run / "checkpoints")
