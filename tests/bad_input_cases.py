@@ -9,13 +9,13 @@ prints how each class came out (the counts quoted in the closing notes).
 from __future__ import annotations
 
 import math
-import signal
 import sys
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from guards import Hang, no_hang
 from gymnasium.error import Error as GymnasiumError
 
 import formation_env as fe
@@ -445,29 +445,17 @@ def run(verbose: bool = False) -> tuple[list[tuple[Case, str, str]], Counter]:
     return out, tally
 
 
-class Hang(Exception):
-    pass
-
-
-def _alarm(signum, frame):
-    raise Hang()
-
-
 def outcome_of(c: Case, deadline: int = 60) -> tuple[str, str]:
     """``(outcome, detail)`` of one case, the call stopped after ``deadline`` seconds."""
-    old = signal.signal(signal.SIGALRM, _alarm)
-    signal.alarm(deadline)
     try:
-        value = c.call()
+        with no_hang(deadline):
+            value = c.call()
     except Hang:
         return "hang", f"over {deadline} s"
     except (FormationEnvError, GymnasiumError) as exc:  # gym.make's own (unknown ID, step before reset)
         return ("clear error" if c.expect == "refuse" else "refused wrongly"), f"{type(exc).__name__}: {exc}"
     except Exception as exc:  # noqa: BLE001 - the point: what else came out
         return "other exception", f"{type(exc).__name__}: {exc}"
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, old)
     if c.expect == "refuse":
         return "silently accepted", repr(value)[:100]
     if not finite(value):

@@ -12,15 +12,19 @@ import signal
 HANG = 120  # seconds one call may take before it counts as a hang
 
 
+class Hang(TimeoutError):
+    """A guarded block ran past its time (its own class: a call's own TimeoutError is not a hang)."""
+
+
 @contextlib.contextmanager
 def no_hang(seconds: float = HANG):
-    """Raise ``TimeoutError`` if the block runs longer than ``seconds`` (an outer guard wins)."""
+    """Raise :class:`Hang` if the block runs longer than ``seconds`` (an outer guard wins)."""
     if signal.getitimer(signal.ITIMER_REAL)[0] > 0:
         yield
         return
 
     def on_alarm(*_):
-        raise TimeoutError(f"hung: over {seconds} s")
+        raise Hang(f"hung: over {seconds} s")
 
     old = signal.signal(signal.SIGALRM, on_alarm)
     signal.setitimer(signal.ITIMER_REAL, seconds)
