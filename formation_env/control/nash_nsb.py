@@ -39,6 +39,7 @@ from .._validate import flag, positive
 from ..errors import ArgumentTypeError, InvalidArgumentError, UnstableSamplingError
 from ..sim.dynamics import step as zoh_step
 from ..sim.state import batch_mask
+from ..threads import over_rows
 from .game import FormationGame
 from .nsb import NSBParams, nsb_command
 from .policy import Policy, PolicyStep, RolloutPlan
@@ -404,8 +405,13 @@ class NashNSBBCPolicy(Policy):
         act, sat, tasks = np.empty((B, N), bool), np.empty((B, N), bool), np.empty((B, N, T), bool)
         side_out, da = np.empty_like(side_in), np.empty((B, m))
         c = np.ascontiguousarray
-        policy_rows(c(arr, dtype=float), N, m, K, d, side_in, c(mem["dp"]), c(mem["dv"]), gain, fs, ints, I, J,
-                    u, u_nash, act, sat, tasks, side_out, da)
+        arr, dp, dv = c(arr, dtype=float), c(mem["dp"]), c(mem["dv"])
+
+        def rows(lo, hi):                   # each row is independent: blocks run on their own threads
+            s = slice(lo, hi)
+            policy_rows(arr[s], N, m, K, d[s], side_in[s], dp[s], dv[s], gain, fs, ints, I, J,
+                        u[s], u_nash[s], act[s], sat[s], tasks[s], side_out[s], da[s])
+        over_rows(rows, B)                  # as many threads as the call's kernel_threads
         if leader:
             mem["da"], mem["ref_side_out"] = da, side_out
             mem["ref_active_out"] = tasks[:, self.scenario.formation.leader][:, None]

@@ -19,7 +19,7 @@ from ..errors import ArgumentTypeError, PolicyMismatchError, ShapeError
 from ..scenarios.registry import resolve_scenario
 from ..sim.scenario import Scenario
 from ..sim.state import StateLayout
-from ..threads import DEFAULT_BLAS_THREADS, blas_limit
+from ..threads import DEFAULT_BLAS_THREADS, DEFAULT_KERNEL_THREADS, batch_threads
 
 
 class OldSignalNames:
@@ -146,6 +146,10 @@ class Policy(abc.ABC):
     #: BLAS threads a call on 64 states or more may use (None: as BLAS is set;
     #: :mod:`formation_env.threads`)
     blas_threads: int | None = DEFAULT_BLAS_THREADS
+    #: threads a compiled call on 512 states or more is split across (None: as set around the
+    #: call, else every CPU this process may use; 1: the caller's thread only;
+    #: :mod:`formation_env.threads`)
+    kernel_threads: int | None = DEFAULT_KERNEL_THREADS
 
     def __init__(self, scenario: Scenario | str) -> None:
         self.scenario = scenario = resolve_scenario(scenario)
@@ -156,14 +160,14 @@ class Policy(abc.ABC):
 
     def __call__(self, state) -> np.ndarray:
         arr, batched = self.layout.validate(state)
-        with blas_limit(self.blas_threads, arr.shape[0]):
+        with batch_threads(self.blas_threads, self.kernel_threads, arr.shape[0]):
             u = self._act(arr).u
         return u if batched else u[0]
 
     def act(self, state) -> PolicyStep:
         """Like calling the policy, but return every signal of the call (always batched)."""
         arr, _ = self.layout.validate(state)
-        with blas_limit(self.blas_threads, arr.shape[0]):
+        with batch_threads(self.blas_threads, self.kernel_threads, arr.shape[0]):
             return self._act(arr)
 
     def reset(self) -> None:  # noqa: B027 - a hook: most policies have no memory

@@ -28,7 +28,7 @@ from ..errors import ArgumentTypeError, FormationEnvError, InvalidArgumentError
 from ..scenarios.registry import resolve_scenario
 from ..sim.core import BatchCore
 from ..sim.state import batch_mask
-from ..threads import blas_limit
+from ..threads import batch_threads
 from .observations import ObservationLayout
 from .options import EnvOptions, build_reference
 
@@ -92,7 +92,7 @@ class Episodes:
     # ------------------------------------------------------------------ transitions
     def reset(self, rows=None, seeds=None, rngs=None, scenarios=None) -> None:
         """Start new episodes in ``rows`` (all by default); see :meth:`BatchCore.reset`."""
-        with blas_limit(self.options.blas_threads, self.core.B):
+        with batch_threads(self.options.blas_threads, self.options.kernel_threads, self.core.B):
             self._reset(rows, seeds, rngs, scenarios)
 
     def _reset(self, rows, seeds, rngs, scenarios=None) -> None:
@@ -112,7 +112,7 @@ class Episodes:
         """
         if not self.started:
             raise InvalidArgumentError("step() before reset(): call reset() first")
-        with blas_limit(self.options.blas_threads, self.core.B):
+        with batch_threads(self.options.blas_threads, self.options.kernel_threads, self.core.B):
             return self._step(action, residual, what)
 
     def _step(self, action, residual: bool, what: str | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

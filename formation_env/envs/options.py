@@ -49,6 +49,10 @@ class EnvOptions:
     blas_threads : int or None
         BLAS threads a step of a batch of 64 rows or more may use; ``None`` (default) leaves
         BLAS as it is (:mod:`formation_env.threads`).
+    kernel_threads : int or None
+        Threads a step of a batch of 512 rows or more splits its compiled kernels across (the
+        reference's of the infos too, unless it has its own); ``None`` (default): every CPU this
+        process may use; 1: the caller's thread only (:mod:`formation_env.threads`).
     max_episode_steps : int or None
         Truncation length; the scenario's by default.
     """
@@ -64,6 +68,7 @@ class EnvOptions:
     reference_avoid: str | None = None
     max_episode_steps: int | None = None
     blas_threads: int | None = None
+    kernel_threads: int | None = None
 
     @property
     def wants_reference_info(self) -> bool:
@@ -77,8 +82,9 @@ class EnvOptions:
             flag(name, getattr(self, name))
         if self.reference_info is not None:
             flag("reference_info", self.reference_info)
-        if self.blas_threads is not None:
-            integer("blas_threads", self.blas_threads, low=1)
+        for name in ("blas_threads", "kernel_threads"):
+            if getattr(self, name) is not None:
+                integer(name, getattr(self, name), low=1)
         positive("collision_penalty", self.collision_penalty, allow_zero=True)
         if self.reference_avoid is not None and self.reference_avoid not in AVOID_MODES:
             raise InvalidArgumentError(f"reference_avoid must be one of {AVOID_MODES} or None, "

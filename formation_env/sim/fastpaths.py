@@ -3,7 +3,8 @@
 The batched core picks a formulation by batch size where the fastest one differs (a product
 with a small ±1/0 matrix beats gathers for few rows, and the other way round; a (B, N, N)
 distance array is cheap for small batches and a memory hog for large ones). Every choice is
-made here, behind one function, and ``tests/test_fastpaths.py`` checks each function against
+made here, behind one function (compiled kernels split big batches across threads,
+:mod:`formation_env.threads`), and ``tests/test_fastpaths.py`` checks each function against
 its ``*_plain`` twin over the batch sizes where the choice switches: the rest of the core
 reads as plain array code.
 
@@ -15,6 +16,8 @@ from __future__ import annotations
 import types
 
 import numpy as np
+
+from ..threads import over_rows
 
 #: batches up to this many rows take the edge differences as one product with a ±1/0 matrix
 EDGE_PRODUCT_MAX_ROWS = 64
@@ -80,8 +83,9 @@ class EdgeRows:
         if k is None:
             return self.costs_arrays(err)
         formation, tracking = np.empty(err.shape[:2]), np.empty(err.shape[:2])
-        k.costs.player_costs(np.ascontiguousarray(err), self.heads, self.tails, self.leader, self.lam, self.incident,
-                             formation, tracking)
+        err = np.ascontiguousarray(err)
+        over_rows(lambda lo, hi: k.costs.player_costs(err[lo:hi], self.heads, self.tails, self.leader, self.lam,
+                                                      self.incident, formation[lo:hi], tracking[lo:hi]), len(err))
         return formation, tracking
 
     def costs_arrays(self, err: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -132,8 +136,8 @@ def nearest_vehicle_distance(p: np.ndarray) -> np.ndarray:
     k = compiled_kernels()
     if k is None:
         return nearest_vehicle_distance_arrays(p)
-    out = np.empty(p.shape[:2])
-    k.costs.nearest_vehicle_distance(np.ascontiguousarray(p), out)
+    out, p = np.empty(p.shape[:2]), np.ascontiguousarray(p)
+    over_rows(lambda lo, hi: k.costs.nearest_vehicle_distance(p[lo:hi], out[lo:hi]), len(p))
     return out
 
 
@@ -167,7 +171,9 @@ def relative(p, v, p_d, v_d, obs_p) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     (B, N, m), K = np.shape(p), np.shape(obs_p)[1]
     err, rel, dist, slot = np.empty((B, N, 2 * m)), np.empty((B, N, K, m)), np.empty((B, N, K)), np.empty((B, N))
     c = np.ascontiguousarray
-    k.layout.relative_rows(c(p), c(v), c(p_d), c(v_d), c(obs_p), err, rel, dist, slot)
+    ins = c(p), c(v), c(p_d), c(v_d), c(obs_p)
+    outs = err, rel, dist, slot
+    over_rows(lambda lo, hi: k.layout.relative_rows(*(x[lo:hi] for x in ins + outs)), B)
     return err, rel, dist, slot
 
 
@@ -198,5 +204,6 @@ def pack_states(layout, p, v, p_d, v_d, a_ref, obs_p, obs_v, obs_r, obs_present,
         return layout.pack(p, v, p_d, v_d, a_ref, obs_p, obs_v, obs_r, obs_present, t)
     out = np.empty((np.shape(p)[0], layout.dim))
     c = np.ascontiguousarray
-    k.layout.pack_rows(c(p), c(v), c(p_d), c(v_d), c(a_ref), c(obs_p), c(obs_v), c(obs_r), c(obs_present), c(t), out)
+    ins = tuple(c(x) for x in (p, v, p_d, v_d, a_ref, obs_p, obs_v, obs_r, obs_present, t)) + (out,)
+    over_rows(lambda lo, hi: k.layout.pack_rows(*(x[lo:hi] for x in ins)), len(out))
     return out
