@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -175,6 +176,8 @@ def test_state_layout_round_trip():
     out = lay.unpack(lay.validate(s)[0])
     for k, val in parts.items():
         np.testing.assert_array_equal(out[k], val)
+    np.testing.assert_array_equal(lay.obstacle_radii(s), parts["obs_r"])
+    assert lay.obstacle_radii(s).base is not None                       # a view, no copy
     # z is [p_0, v_0, p_1, v_1, ...]
     np.testing.assert_array_equal(s[0, :4], np.concatenate([parts["p"][0, 0], parts["v"][0, 0]]))
     assert lay.names()[:4] == ["z.p_0.x", "z.p_0.y", "z.v_0.x", "z.v_0.y"]
@@ -189,7 +192,15 @@ def test_state_validation_names_the_bad_entry():
         lay.validate(s)
     with pytest.raises(ValueError, match="shape"):
         lay.validate(np.zeros(lay.dim + 1))
-    s[5] = 0
+    for bad in (math.inf, -math.inf):
+        s[5] = bad
+        with pytest.raises(ValueError, match=f"{bad} at entry 5"):
+            lay.validate(s)
+    s[5], s[6] = 1e308, 1e308        # finite entries whose sum overflows: accepted, silently
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert lay.validate(s)[0][0, 5] == 1e308
+    s[5] = s[6] = 0
     s[lay.names().index("obstacle_0.radius")] = 0.0
     with pytest.raises(ValueError, match="radius"):
         lay.validate(s)

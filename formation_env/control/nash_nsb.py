@@ -397,7 +397,7 @@ class NashNSBBCPolicy(Policy):
         lay = self.layout
         B, N, m, K = arr.shape[0], lay.n, lay.m, lay.k
         mem = self._memory(arr[:, -1])
-        d = self.params.safety_radius(lay.unpack(arr)["obs_r"])
+        d = self.params.safety_radius(lay.obstacle_radii(arr))
         d = np.zeros((B, K)) if d is None else np.ascontiguousarray(d, dtype=float)
         leader = self.avoid == "leader"
         side_in = np.ascontiguousarray(mem["ref_side_in"] if leader else mem["side_in"])

@@ -87,6 +87,12 @@ class StateLayout:
             "obs_present": ob[:, :, 2 * m + 1] > 0.5, "t": state[:, -1],
         }
 
+    def obstacle_radii(self, state) -> np.ndarray:
+        """The obstacles' radii (B, K) of validated states (B, dim), a view (what ``unpack``'s
+        ``"obs_r"`` is, without building the rest)."""
+        at = 4 * self.n * self.m + self.m + 2 * self.m
+        return state[:, at:at + self.k * (2 * self.m + 2):2 * self.m + 2]
+
     def validate(self, state) -> tuple[np.ndarray, bool]:
         """Return ``(states (B, dim), was_batched)``; raise on a wrong shape or non-finite entry."""
         try:
@@ -100,9 +106,12 @@ class StateLayout:
                 f"m={self.m}, K={self.k}; got {arr.shape}"
             )
         arr = arr.reshape(-1, self.dim)
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            b, i = np.argwhere(bad)[0]
+        # a finite sum means every entry is finite (a NaN or inf makes the sum NaN or inf): one
+        # pass, no temporaries; only a non-finite sum (or one that overflowed) looks entry by entry
+        with np.errstate(over="ignore", invalid="ignore"):
+            total = np.add.reduce(arr, axis=None)
+        if not np.isfinite(total) and not np.isfinite(arr).all():
+            b, i = np.argwhere(~np.isfinite(arr))[0]
             raise InvalidArgumentError(
                 f"state contains {arr[b, i]} at entry {i} ({self.names()[i]})"
                 + (f" of batch row {b}" if batched else "")
