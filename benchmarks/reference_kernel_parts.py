@@ -7,9 +7,14 @@ the vector env driven by ``NashNSBBCPolicy``) after 30 steps, when no row has a 
 kernel (:func:`formation_env.compiled.reference.policy_rows`) is timed on them with the
 controller's own settings, then with one part removed at a time: the vehicle pairs
 (``vehicle_safety_distance`` off), the smooth layer (the Nash product only), everything (the
-zero floor: the loop over rows, the copies of each row and the outputs). Each line is the median
-of ``repeats`` medians of 30 calls, run in turn so that a slow minute of the machine hits every
-line; the per-row figure divides by B. Not a test: an ad hoc account of the controller's cost.
+zero floor: the loop over rows, the copies of each row and the outputs), each on one thread; then
+the full law split across the kernel threads (:func:`formation_env.threads.over_rows`, every
+usable CPU), and the policy's whole call, ``policy(obs)``, with its default threads and with
+``kernel_threads = 1``. The policy's calls get the states with the time advanced by one step each
+call, as in a loop (a call repeating the last call's time takes the memory's slower path). Each
+line is the median of ``repeats`` medians of 30 calls, run in turn so that a slow minute of the
+machine hits every line; the per-row figure divides by B. Not a test: an ad hoc account of the
+controller's cost.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import numpy as np
 
 import formation_env as fe
 from formation_env.compiled.reference import policy_rows
+from formation_env.threads import kernel_threads, over_rows
 
 ID = "Formation-MovingObstacle-v0"
 B = 4096
@@ -45,7 +51,7 @@ def main(argv=None) -> int:
     lay = policy.layout
     N, m, K = lay.n, lay.m, lay.k
     mem = policy._memory(arr[:, -1])
-    d = np.ascontiguousarray(policy.params.safety_radius(lay.unpack(arr)["obs_r"]), dtype=float)
+    d = np.ascontiguousarray(policy.params.safety_radius(lay.obstacle_radii(arr)), dtype=float)
     side_in = np.ascontiguousarray(mem["side_in"])
     dp, dv = np.ascontiguousarray(mem["dp"]), np.ascontiguousarray(mem["dv"])
     outs = [np.empty((B, N, m)), np.empty((B, N, m)), np.empty((B, N), bool), np.empty((B, N), bool),
@@ -60,29 +66,46 @@ def main(argv=None) -> int:
             f2[8] = vdist
         settings[name] = (f2, i2)
         policy_rows(arr, N, m, K, d, side_in, dp, dv, gain, f2, i2, I, J, *outs)        # compiled or cached
-    call = {name: [] for name in cases}
-    whole = []
+    def split(lo, hi, f2=fs, i2=ints):
+        s = slice(lo, hi)
+        policy_rows(arr[s], N, m, K, d[s], side_in[s], dp[s], dv[s], gain, f2, i2, I, J, *(o[s] for o in outs))
+
+    threads = kernel_threads()
+    calls = {name: (lambda f2=f2, i2=i2: policy_rows(arr, N, m, K, d, side_in, dp, dv, gain, f2, i2, I, J, *outs))
+             for name, (f2, i2) in settings.items()}
+    calls[f"the full law, split across {threads} kernel threads"] = lambda: over_rows(split, B)
+    dt = policy.scenario.dt
+    ahead = [arr.copy() for _ in range(30)]          # the next 30 steps' times: the memory steps on
+    step = [0]
+
+    def whole():
+        step[0] += 1
+        state = ahead[step[0] % 30]
+        state[:, -1] = arr[:, -1] + step[0] * dt
+        policy(state)
+
+    def whole_one():
+        policy.kernel_threads = 1
+        try:
+            whole()
+        finally:
+            policy.kernel_threads = None
+    calls[f"`policy(obs)`: the kernel, the memory, checking the states ({threads} kernel threads)"] = whole
+    calls["`policy(obs)` with `kernel_threads = 1`"] = whole_one
+    times = {name: [] for name in calls}
     for _ in range(args.repeats):
-        for name, (f2, i2) in settings.items():
+        for name, call in calls.items():
             ts = []
             for _ in range(30):
                 t0 = time.perf_counter()
-                policy_rows(arr, N, m, K, d, side_in, dp, dv, gain, f2, i2, I, J, *outs)
+                call()
                 ts.append(time.perf_counter() - t0)
-            call[name].append(np.median(ts))
-        ts = []
-        for _ in range(30):
-            t0 = time.perf_counter()
-            policy(obs)
-            ts.append(time.perf_counter() - t0)
-        whole.append(np.median(ts))
+            times[name].append(np.median(ts))
     lines = [f"B = {B}, {ID}, states after 30 steps of the reference loop; median of {args.repeats} medians "
              "of 30 calls", "", "| kernel | ms per call | µs per row |", "|---|---:|---:|"]
-    for name in cases:
-        t = float(np.median(call[name]))
+    for name in calls:
+        t = float(np.median(times[name]))
         lines.append(f"| {name} | {1e3 * t:.2f} | {1e6 * t / B:.2f} |")
-    t = float(np.median(whole))
-    lines.append(f"| `policy(obs)`: the kernel, the memory, checking the states | {1e3 * t:.2f} | {1e6 * t / B:.2f} |")
     text = "\n".join(lines)
     print(text)
     if args.out:                                       # written whole or not at all

@@ -168,6 +168,7 @@ plain Python values (floats, bools, lists for vectors); the Gymnasium and vector
 | `reference_avoid` | `None` | shorthand for `reference=NashNSBBCPolicy(scenario, avoid=...)` (`"all"`, `"leader"`, `"none"`) |
 | `max_episode_steps` | `{sc.n_steps}` | truncation length |
 | `blas_threads` | `{opt.blas_threads}` | BLAS threads a step of 64 rows or more may use; `None`: as BLAS is set (`formation_env/threads.py`) |
+| `kernel_threads` | `{opt.kernel_threads}` | threads a step of 512 rows or more splits its compiled kernels across (the infos' reference too); `None`: every CPU the process may use; the same bits whatever the number (`formation_env/threads.py`) |
 
 Unknown arguments raise `formation_env.ArgumentTypeError` (a `TypeError`) naming the accepted ones; `reset(options=...)` takes no options but the
 vector env's `reset_mask` with `autoreset_mode="Disabled"` (the Gymnasium and vector envs refuse any other, the PettingZoo env warns). To change the scenario itself, pass a Scenario:

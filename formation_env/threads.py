@@ -95,9 +95,24 @@ def kernel_limit(threads: int | None):
         _kernel_threads.reset(token)
 
 
-@contextlib.contextmanager
+_NO_LIMIT = contextlib.nullcontext()
+
+
 def batch_threads(blas: int | None, kernel: int | None, rows: int):
-    """:func:`blas_limit` and :func:`kernel_limit` together: the threads of one batched step or call."""
+    """:func:`blas_limit` and :func:`kernel_limit` together: the threads of one batched step or call.
+
+    Batches too small for either limit to matter get a shared no-op context (one row's step is
+    a few hundred microseconds: entering two generator contexts was measurable there).
+    """
+    if rows < PIN_ROWS:
+        return _NO_LIMIT
+    if kernel is None or rows < SPLIT_ROWS:
+        return blas_limit(blas, rows)
+    return _both(blas, kernel, rows)
+
+
+@contextlib.contextmanager
+def _both(blas, kernel, rows):
     with blas_limit(blas, rows), kernel_limit(kernel):
         yield
 
@@ -117,10 +132,13 @@ def over_rows(work, rows: int) -> None:
     thread. ``work`` must write only rows ``lo:hi`` of its outputs; the first error a block
     raises is raised here, after every block has ended.
     """
+    if rows < SPLIT_ROWS:                                    # the usual small batch: nothing to look up
+        work(0, rows)
+        return
     from .compiled.jit import JIT
 
     n = min(kernel_threads(), rows // (SPLIT_ROWS // 2)) if JIT else 1
-    if n <= 1 or rows < SPLIT_ROWS:
+    if n <= 1:
         work(0, rows)
         return
     cuts = [rows * i // n for i in range(n + 1)]

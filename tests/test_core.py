@@ -197,9 +197,14 @@ def test_state_validation_names_the_bad_entry():
         with pytest.raises(ValueError, match=f"{bad} at entry 5"):
             lay.validate(s)
     s[5], s[6] = 1e308, 1e308        # finite entries whose sum overflows: accepted, silently
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert lay.validate(s)[0][0, 5] == 1e308
+    for rows in (1, 64):             # one row is checked entry by entry, a big batch by its sum first
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            assert lay.validate(np.tile(s, (rows, 1)))[0][0, 5] == 1e308
+    big = np.tile(s, (100, 1))
+    big[70, 6] = -math.inf
+    with pytest.raises(ValueError, match=r"-inf at entry 6 \(z.v_1.x\) of batch row 70"):
+        lay.validate(big)
     s[5] = s[6] = 0
     s[lay.names().index("obstacle_0.radius")] = 0.0
     with pytest.raises(ValueError, match="radius"):

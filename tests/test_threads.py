@@ -97,10 +97,16 @@ def test_bad_thread_counts_are_refused():
             with pytest.raises((TypeError, ValueError), match=name):
                 fe.EnvOptions(**{name: bad})
     policy = fe.NashNSBBCPolicy(SID)
-    states, _ = fe.FormationVectorEnv(2, scenario=SID).reset(seed=0)
-    policy.kernel_threads = 0
+    for name in ("blas_threads", "kernel_threads"):
+        for bad in (0, 1.5, "2", True):
+            with pytest.raises((TypeError, ValueError), match=name):       # refused when set, not at a call
+                setattr(policy, name, bad)
+        setattr(policy, name, 2)
+        assert getattr(policy, name) == 2
+        setattr(policy, name, None)
     with pytest.raises(ValueError, match="kernel_threads"):
-        policy(states)
+        with kernel_limit(0):
+            pass
 
 
 # ---------------------------------------------------------------- compiled kernels split by rows

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import finite_array
+from .._validate import finite_array, integer
 from ..errors import ArgumentTypeError, PolicyMismatchError, ShapeError
 from ..scenarios.registry import resolve_scenario
 from ..sim.scenario import Scenario
@@ -143,13 +143,29 @@ class Policy(abc.ABC):
     #: policy, called on its own row (:func:`formation_env.simulate_batch`). Checked for the
     #: built-in policies by ``tests/test_simulate_batch.py``.
     batches_rows: bool = False
-    #: BLAS threads a call on 64 states or more may use (None: as BLAS is set;
-    #: :mod:`formation_env.threads`)
-    blas_threads: int | None = DEFAULT_BLAS_THREADS
-    #: threads a compiled call on 512 states or more is split across (None: as set around the
-    #: call, else every CPU this process may use; 1: the caller's thread only;
-    #: :mod:`formation_env.threads`)
-    kernel_threads: int | None = DEFAULT_KERNEL_THREADS
+    _blas_threads: int | None = DEFAULT_BLAS_THREADS
+    _kernel_threads: int | None = DEFAULT_KERNEL_THREADS
+
+    @property
+    def blas_threads(self) -> int | None:
+        """BLAS threads a call on 64 states or more may use (None: as BLAS is set;
+        :mod:`formation_env.threads`). Checked when set: an integer >= 1 or None."""
+        return self._blas_threads
+
+    @blas_threads.setter
+    def blas_threads(self, value: int | None) -> None:
+        self._blas_threads = None if value is None else integer("blas_threads", value, low=1)
+
+    @property
+    def kernel_threads(self) -> int | None:
+        """Threads a compiled call on 512 states or more is split across (None: as set around
+        the call, else every CPU this process may use; 1: the caller's thread only;
+        :mod:`formation_env.threads`). Checked when set: an integer >= 1 or None."""
+        return self._kernel_threads
+
+    @kernel_threads.setter
+    def kernel_threads(self, value: int | None) -> None:
+        self._kernel_threads = None if value is None else integer("kernel_threads", value, low=1)
 
     def __init__(self, scenario: Scenario | str) -> None:
         self.scenario = scenario = resolve_scenario(scenario)

@@ -106,11 +106,13 @@ class StateLayout:
                 f"m={self.m}, K={self.k}; got {arr.shape}"
             )
         arr = arr.reshape(-1, self.dim)
-        # a finite sum means every entry is finite (a NaN or inf makes the sum NaN or inf): one
-        # pass, no temporaries; only a non-finite sum (or one that overflowed) looks entry by entry
-        with np.errstate(over="ignore", invalid="ignore"):
-            total = np.add.reduce(arr, axis=None)
-        if not np.isfinite(total) and not np.isfinite(arr).all():
+        if arr.shape[0] < 64:
+            finite = np.isfinite(arr).all()
+        else:   # a finite sum means every entry is finite (a NaN or inf makes it NaN or inf): one
+            # pass, no temporaries; only a non-finite sum (or one that overflowed) looks entry by entry
+            with np.errstate(over="ignore", invalid="ignore"):
+                finite = np.isfinite(np.add.reduce(arr, axis=None)) or np.isfinite(arr).all()
+        if not finite:
             b, i = np.argwhere(~np.isfinite(arr))[0]
             raise InvalidArgumentError(
                 f"state contains {arr[b, i]} at entry {i} ({self.names()[i]})"
