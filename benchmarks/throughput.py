@@ -29,7 +29,8 @@ this kind of machine drifts by up to 2x over tens of seconds, which a ratio of m
 far apart in time does not cancel).
 Needs the ``bench`` extra (vmas, mpe2, jaxmarl, navground) for the peers; missing peers are
 skipped. The BLAS pools and their threads are reported (threadpoolctl): formation_env runs with
-BLAS as loaded (its ``blas_threads`` options unset), JaxMARL with XLA's own pool.
+BLAS as loaded (its ``blas_threads`` options unset) and its compiled kernels on every usable CPU
+(``kernel_threads`` unset; the number is reported), JaxMARL with XLA's own pool.
 """
 
 from __future__ import annotations
@@ -377,9 +378,12 @@ def main() -> None:
                     f"{fmt(r['numpy floor'])} |")
     print("\n".join(rows))
     blas = blas_info()
+    from formation_env.threads import SPLIT_ROWS, kernel_threads
+    kernel = kernel_threads()
     print("\nthreads: " + ", ".join(f"{d['internal_api']} {d['version']}: {d['num_threads']}" for d in blas)
-          + " (threadpoolctl; formation_env's blas_threads option unset: BLAS as loaded); JaxMARL/XLA "
-          "uses its own thread pool")
+          + " (threadpoolctl; formation_env's blas_threads option unset: BLAS as loaded); formation_env's "
+          f"compiled kernels: {kernel} threads for batches of {SPLIT_ROWS} rows or more (kernel_threads unset: "
+          "every usable CPU); JaxMARL/XLA uses its own thread pool")
     if COMPILE:
         print("JaxMARL compile (first two calls, excluded): "
               + ", ".join(f"{k}: {v:.2f} s" for k, v in COMPILE.items()))
@@ -389,7 +393,7 @@ def main() -> None:
     with open(args.json, "w") as fh:
         json.dump({"samples": samples, "median": med, "paired_ratio_median": ratios,
                    "ratio_of_medians": of_medians,
-                   "peak_memory_mb": memory, "skipped": skipped, "threads": blas,
+                   "peak_memory_mb": memory, "skipped": skipped, "threads": blas, "kernel_threads": kernel,
                    "jaxmarl_compile_seconds": COMPILE, "jaxmarl_scan_steps_per_call": SCAN_STEPS,
                    "repeats": args.repeats, "seconds": args.seconds, "machine": platform.platform(),
                    "python": platform.python_version()}, fh, indent=2)
