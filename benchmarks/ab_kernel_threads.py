@@ -16,13 +16,14 @@ fails otherwise.
 from __future__ import annotations
 
 import argparse
-import os
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import formation_env as fe
+from formation_env.suite.evaluate import write_atomic
 from formation_env.threads import usable_cpus
 
 ID = "Formation-MovingObstacle-v0"
@@ -74,10 +75,7 @@ def main(argv=None) -> int:
     text = "\n".join(lines)
     print(text)
     if args.out:                                       # written whole or not at all
-        tmp = f"{args.out}.tmp"
-        with open(tmp, "w") as fh:
-            fh.write(text + "\n")
-        os.replace(tmp, args.out)
+        write_atomic(Path(args.out), text + "\n")
     return 0
 
 

@@ -20,14 +20,15 @@ controller's cost.
 from __future__ import annotations
 
 import argparse
-import os
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import formation_env as fe
 from formation_env.compiled.reference import policy_rows
+from formation_env.suite.evaluate import write_atomic
 from formation_env.threads import kernel_threads, over_rows
 
 ID = "Formation-MovingObstacle-v0"
@@ -109,10 +110,7 @@ def main(argv=None) -> int:
     text = "\n".join(lines)
     print(text)
     if args.out:                                       # written whole or not at all
-        tmp = f"{args.out}.tmp"
-        with open(tmp, "w") as fh:
-            fh.write(text + "\n")
-        os.replace(tmp, args.out)
+        write_atomic(Path(args.out), text + "\n")
     return 0
 
 

@@ -119,8 +119,7 @@ class StateLayout:
                 + (f" of batch row {b}" if batched else "")
                 + "; every entry must be finite"
             )
-        ob = arr[:, 4 * self.n * self.m + self.m:-1].reshape(arr.shape[0], self.k, 2 * self.m + 2)
-        if self.k and np.any(ob[:, :, 2 * self.m] <= 0):
+        if self.k and np.any(self.obstacle_radii(arr) <= 0):
             raise InvalidArgumentError("state has an obstacle radius <= 0; radii must be > 0")
         return arr, batched
 
