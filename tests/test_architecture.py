@@ -26,17 +26,17 @@ ALLOWED = {
 SHARED = {"errors", "_validate", "progress", "threads"}
 
 
-def _module_name(path: Path) -> str:
-    rel = path.relative_to(PKG.parent).with_suffix("")
+def _module_name(path: Path, root: Path = PKG.parent) -> str:
+    rel = path.relative_to(root).with_suffix("")
     parts = list(rel.parts)
     if parts[-1] == "__init__":
         parts.pop()
     return ".".join(parts)
 
 
-def imports_of(path: Path) -> set[str]:
-    """Absolute names of every module ``path`` imports (at any depth of its code)."""
-    name = _module_name(path)
+def imports_of(path: Path, root: Path = PKG.parent) -> set[str]:
+    """Absolute names of every module ``path`` (a file under ``root``) imports, at any depth of its code."""
+    name = _module_name(path, root)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     out = set()
     for node in ast.walk(ast.parse(path.read_text())):
@@ -79,14 +79,17 @@ def test_each_layer_imports_only_the_layers_below_it(path):
 
 
 def test_the_checker_sees_a_violation(tmp_path):
-    """The rule above can fail: a sim module importing the envs is caught."""
-    fake = PKG / "sim" / "_probe_for_test.py"
-    try:
-        fake.write_text("from ..envs.episode import Episodes\n\ndef f():\n    from ..control import policy\n")
-        used = {m.split(".")[1] for m in imports_of(fake) if m.startswith("formation_env.")}
-        assert {"envs", "control"} <= used
-    finally:
-        fake.unlink()
+    """The rule above can fail: a sim module importing the envs is caught.
+
+    The probe lies in a copy of the package's path under ``tmp_path``, not in the package: tests
+    running beside this one (``pytest -n``) list and import the package's files.
+    """
+    fake = tmp_path / "formation_env" / "sim" / "_probe_for_test.py"
+    fake.parent.mkdir(parents=True)
+    fake.write_text("from ..envs.episode import Episodes\n\ndef f():\n    from ..control import policy\n")
+    used = {m.split(".")[1] for m in imports_of(fake, tmp_path) if m.startswith("formation_env.")}
+    assert {"envs", "control"} <= used
+    assert "formation_env.envs.episode" in imports_of(fake, tmp_path)
 
 
 def test_importing_formation_env_imports_neither_baselines_nor_train():

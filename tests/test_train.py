@@ -170,8 +170,11 @@ def test_a_killed_or_interrupted_run_resumes(tmp_path, sig):
     cfg.write_text(json.dumps({**dataclasses.asdict(_cfg(total_steps=8192, eval_every=2048,
                                                           checkpoint_every=1024))}))
     run = tmp_path / "run"
+    # Ctrl-C's default in the child: a shell's background job (`pytest ... &`) ignores SIGINT, and a
+    # child inherits that unless the parent process happens to have installed a handler of its own
     proc = subprocess.Popen([sys.executable, "-m", "train.run", "--config", str(cfg), "--out", str(run),
-                             "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                             "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None and not checkpoints(run / "checkpoints"):
         time.sleep(0.05)

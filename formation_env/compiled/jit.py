@@ -38,9 +38,11 @@ def _drop_stale_cache(here: Path = Path(__file__).parent) -> None:
         if stamp.exists() and stamp.read_text() == digest:
             return
         for f in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
-            f.unlink()
+            f.unlink(missing_ok=True)                      # another process may be here too
         cache.mkdir(exist_ok=True)
-        stamp.write_text(digest)
+        part = cache / f"kernels.sha256.{os.getpid()}"    # whole or absent: processes start together
+        part.write_text(digest)
+        os.replace(part, stamp)
     except OSError:  # a read-only install: numba caches elsewhere and checks what it can
         pass
 
