@@ -1,11 +1,13 @@
 """How the gain computation and a step scale with the team size and the number of obstacles.
 
-    python benchmarks/scaling.py [--rows 4 6 10 14] [--batch 1024] [--repeats 5]
+    python benchmarks/scaling.py [--rows 4 6 10 14] [--batch 1024] [--repeats 5] [--tables ...]
 
-Prints three Markdown tables: gain computation time for triangles of the given rows
+Prints four Markdown tables: gain computation time for triangles of the given rows
 (uncached, median of repeats; one repeat above 60 vehicles), vector-env step time against N,
 and against the number of obstacles K, each with random actions and with the reference
-controller computing the actions (median over repeats of the mean over 20 calls).
+controller computing the actions (median over repeats of the mean over 20 calls), and one
+whole compiled episode of the reference (``simulate``, seed 0, the encounter included) against
+N (median over repeats). ``--tables`` picks some of them (``gain steps obstacles episodes``).
 """
 
 from __future__ import annotations
@@ -58,14 +60,36 @@ def step_times(scenario, B: int, repeats: int) -> tuple[float, float, float]:
     return tuple(out)
 
 
+TABLES = ("gain", "steps", "obstacles", "episodes")
+
+
+def episode_time(scenario, repeats: int) -> tuple[float, int]:
+    """Seconds of one compiled episode of the reference (seed 0), and its steps with a task in charge."""
+    policy = fe.NashNSBBCPolicy(scenario)
+    run = fe.simulate(scenario, policy, 0, compiled=True)          # compiled or loaded from the cache
+    return (_median_time(lambda: fe.simulate(scenario, policy, 0, compiled=True), repeats),
+            int(np.asarray(run.safety_active).any(axis=1).sum()))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", type=int, nargs="+", default=[4, 6, 10, 14])
     ap.add_argument("--batch", type=int, default=1024)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--tables", nargs="+", choices=TABLES, default=list(TABLES))
     args = ap.parse_args()
     base = fe.get_scenario("Formation-MovingObstacle-v0")
+    if "gain" in args.tables:
+        gain_table(args)
+    if "steps" in args.tables:
+        steps_table(args, base)
+    if "obstacles" in args.tables:
+        obstacles_table(args, base)
+    if "episodes" in args.tables:
+        episodes_table(args, base)
 
+
+def gain_table(args) -> None:
     print("| triangle rows | vehicles | gain computation [s] | cond F(T) |\n|---:|---:|---:|---:|")
     for rows in args.rows:
         game = fe.FormationGame(fe.triangle(rows), 10.0)
@@ -73,6 +97,8 @@ def main() -> None:
         t = _median_time(lambda game=game: game.solve(use_cache=False), reps)
         print(f"| {rows} | {game.n_players} | {t:.3f} | {game.solve().cond_F:.1e} |")
 
+
+def steps_table(args, base) -> None:
     print(f"\n| vehicles (1 obstacle) | step, random [ms] | step + reference [ms] | step + switched layer [ms] | "
           f"B = {args.batch} |\n|---:|---:|---:|---:|---|")
     for rows in [r for r in (2, 3, 4, 6, 8, 10) if r <= max(args.rows)]:
@@ -80,6 +106,8 @@ def main() -> None:
         r, ref, sw = step_times(sc, args.batch, args.repeats)
         print(f"| {sc.formation.n_vehicles} | {1e3 * r:.2f} | {1e3 * ref:.2f} | {1e3 * sw:.2f} | |")
 
+
+def obstacles_table(args, base) -> None:
     print(f"\n| obstacles (10 vehicles) | step, random [ms] | step + reference [ms] | step + switched layer [ms] | "
           f"B = {args.batch} |\n|---:|---:|---:|---:|---|")
     for K in (0, 1, 4, 16, 64):
@@ -87,6 +115,15 @@ def main() -> None:
         sc = fe.get_scenario(base.id, obstacles=obs)
         r, ref, sw = step_times(sc, args.batch, args.repeats)
         print(f"| {K} | {1e3 * r:.2f} | {1e3 * ref:.2f} | {1e3 * sw:.2f} | |")
+
+
+def episodes_table(args, base) -> None:
+    print(f"\n| vehicles (1 obstacle) | one compiled episode of the reference [s] | steps with a task in charge | "
+          f"{base.n_steps} steps |\n|---:|---:|---:|---|")
+    for rows in [r for r in (2, 3, 4, 6, 8, 10) if r <= max(args.rows)]:
+        sc = fe.get_scenario(base.id, formation=fe.triangle(rows))
+        t, active = episode_time(sc, args.repeats)
+        print(f"| {sc.formation.n_vehicles} | {t:.4f} | {active} | |")
 
 
 if __name__ == "__main__":

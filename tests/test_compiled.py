@@ -339,3 +339,50 @@ def test_the_smooth_layers_screen_passes_only_rows_the_full_layer_leaves_alone(c
         for a, b in zip(got, (out, active, side), strict=True):
             np.testing.assert_array_equal(a, b)
     assert passed >= 60 and changed >= 60, (passed, changed)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["jit", "python"])
+def test_the_block_solve_gives_the_dense_cholesky_bits(compiled):
+    """The team QP's Newton step, solved block by block (``_blocks``, ``_block_solve``), equals the
+    dense Cholesky solve of the whole Hessian bit for bit, and its blocks are the connected
+    components of the binding pairs (scipy's, a second route), vehicles with nothing binding left out.
+    Hessians built as ``solve`` builds them, from random binding sets of 2-14 vehicles."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from formation_env.compiled import smooth_nsb as kern
+
+    plain = (lambda f: f) if compiled else (lambda f: getattr(f, "py_func", f))
+    blocks, block_solve, dense = plain(kern._blocks), plain(kern._block_solve), plain(kern._cholesky_solve)
+    rng = np.random.default_rng(7)
+    m, lone = 2, 0
+    for _ in range(150):
+        N, T = int(rng.integers(2, 15)), int(rng.integers(1, 4))
+        I, J = (x.astype(np.int64) for x in np.triu_indices(N, 1))
+        w_o = rng.choice([0.0, 1e4, 1e2], (N, T))
+        gap_o = np.where(rng.random((N, T)) < 0.25, rng.uniform(0.0, 2.0, (N, T)), 0.0)
+        gap_v = np.where(rng.random(I.size) < rng.choice([0.02, 0.1, 0.3]), rng.uniform(0.0, 2.0, I.size), 0.0)
+        r_o = rng.normal(size=(N, T, m))
+        r_o /= np.linalg.norm(r_o, axis=2, keepdims=True)
+        r_v = rng.normal(size=(I.size, m))
+        r_v /= np.linalg.norm(r_v, axis=1, keepdims=True)
+        H = np.eye(N * m)
+        for i, t in zip(*np.nonzero((gap_o > 0) & (w_o > 0)), strict=True):
+            H[i * m:(i + 1) * m, i * m:(i + 1) * m] += w_o[i, t] * np.outer(r_o[i, t], r_o[i, t])
+        for p in np.flatnonzero(gap_v > 0):
+            for a, b, s in ((I[p], I[p], 1.0), (J[p], J[p], 1.0), (I[p], J[p], -1.0), (J[p], I[p], -1.0)):
+                H[a * m:(a + 1) * m, b * m:(b + 1) * m] += s * 100.0 * np.outer(r_v[p], r_v[p])
+        g = rng.normal(size=N * m)
+        order, starts = blocks(gap_o, w_o, gap_v, I, J)
+        binding = gap_v > 0
+        n_comp, label = connected_components(coo_matrix((np.ones(binding.sum()), (I[binding], J[binding])),
+                                                        shape=(N, N)), directed=False)
+        involved = ((gap_o > 0) & (w_o > 0)).any(axis=1)
+        involved[I[binding]] = involved[J[binding]] = True
+        want = sorted(tuple(np.flatnonzero((label == c) & involved)) for c in range(n_comp))
+        got = sorted(tuple(order[starts[b]:starts[b + 1]]) for b in range(starts.size - 1))
+        assert got == [w for w in want if w], (N, got, want)
+        assert all(np.all(np.diff(b) > 0) for b in got)          # members ascending
+        lone += (~involved).sum()
+        np.testing.assert_array_equal(block_solve(H, g, order, starts, m), dense(H.copy(), g))
+    assert lone > 100                                         # vehicles outside every block were drawn

@@ -257,6 +257,83 @@ def _cholesky_solve(H, g):
 
 
 @jit
+def _blocks(gap_o, w_o, gap_v, I, J):
+    """The Hessian's diagonal blocks: vehicles joined by binding pairs, each block's members ascending.
+
+    Returns ``order`` (the members of every block with a binding constraint, block after block,
+    blocks by their first member) and ``starts`` (``order[starts[b]:starts[b + 1]]`` is block
+    ``b``). A vehicle with nothing binding is in no block: its rows of the Hessian are the
+    identity's.
+    """
+    N, T = gap_o.shape
+    parent = np.arange(N)
+    involved = np.zeros(N, np.bool_)
+    for i in range(N):
+        for t in range(T):
+            if gap_o[i, t] > 0 and w_o[i, t] > 0:
+                involved[i] = True
+    for p in range(I.shape[0]):
+        if gap_v[p] > 0:
+            involved[I[p]] = True
+            involved[J[p]] = True
+            a, b = I[p], J[p]
+            while parent[a] != a:
+                a = parent[a]
+            while parent[b] != b:
+                b = parent[b]
+            if a != b:
+                parent[max(a, b)] = min(a, b)                # a block's root is its first member
+    root = np.empty(N, np.int64)
+    for i in range(N):
+        r = i
+        while parent[r] != r:
+            r = parent[r]
+        root[i] = r
+    order = np.empty(N, np.int64)
+    starts = np.empty(N + 1, np.int64)
+    n_order = 0
+    n_blocks = 0
+    for r in range(N):
+        if not involved[r] or root[r] != r:
+            continue
+        starts[n_blocks] = n_order
+        n_blocks += 1
+        for i in range(r, N):
+            if root[i] == r:
+                order[n_order] = i
+                n_order += 1
+    starts[n_blocks] = n_order
+    return order[:n_order], starts[:n_blocks + 1]
+
+
+@jit
+def _block_solve(H, g, order, starts, m):
+    """``H^-1 g`` for the Hessian ``H`` (n, n) of :func:`solve`, one block at a time (H is kept).
+
+    Every entry of ``H`` outside the blocks is the identity's, so the dense Cholesky route adds
+    and subtracts only exact zeros there: solving each block alone (its coordinates in the same
+    ascending order) gives that route's bits, in a fraction of its n^3 / 6 operations.
+    """
+    step = g.copy()                                      # a vehicle outside every block: H^-1 g = g
+    for b in range(starts.shape[0] - 1):
+        size = (starts[b + 1] - starts[b]) * m
+        rows = np.empty(size, np.int64)
+        for k in range(starts[b], starts[b + 1]):
+            for c in range(m):
+                rows[(k - starts[b]) * m + c] = order[k] * m + c
+        Hb = np.empty((size, size))
+        gb = np.empty(size)
+        for r in range(size):
+            gb[r] = g[rows[r]]
+            for q in range(size):
+                Hb[r, q] = H[rows[r], rows[q]]
+        yb = _cholesky_solve(Hb, gb)
+        for r in range(size):
+            step[rows[r]] = yb[r]
+    return step
+
+
+@jit
 def solve(u0, r_o, b_o, weight_o, r_v, b_v, I, J, w_v, newton_steps):
     """The team QP of one row by damped Newton (``_solve``): commands, binding constraints."""
     N, T, m = r_o.shape
@@ -318,7 +395,8 @@ def solve(u0, r_o, b_o, weight_o, r_v, b_v, I, J, w_v, newton_steps):
                             H[first[p] * m + c, second[p] * m + e] += sign * (w_v * (r_v[p, c] * r_v[p, e]))
         for k in range(n):
             H[k, k] += 1.0
-        step = _cholesky_solve(H, g)
+        order, starts = _blocks(gap_o, w_o, gap_v, I, J)
+        step = _block_solve(H, g, order, starts, m)
         slope = 0.0
         for k in range(n):
             slope += g[k] * step[k]
