@@ -1,9 +1,10 @@
 """Where the compiled reference's time goes at B = 4,096: its batched call with parts switched off.
 
-    .venv/bin/python benchmarks/reference_kernel_parts.py [--repeats 5] [--out FILE.txt]
+    .venv/bin/python benchmarks/reference_kernel_parts.py [--repeats 5] [--steps 30] [--out FILE.txt]
 
 The states are those of the throughput benchmark's reference loop (``Formation-MovingObstacle-v0``,
-the vector env driven by ``NashNSBBCPolicy``) after 30 steps, when no row has a task near. The
+the vector env driven by ``NashNSBBCPolicy``) after ``--steps`` steps: after 30 no row has a task
+near; after 180 every row meets the obstacle (the encounter, the team QP at work). The
 kernel (:func:`formation_env.compiled.reference.policy_rows`) is timed on them with the
 controller's own settings, then with one part removed at a time: the vehicle pairs
 (``vehicle_safety_distance`` off), the smooth layer (the Nash product only), everything (the
@@ -38,14 +39,17 @@ B = 4096
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--steps", type=int, default=30, help="steps of the reference loop before the timing")
     ap.add_argument("--out", help="also write the table here")
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error(f"--repeats must be at least 1, got {args.repeats}")
+    if not 0 <= args.steps <= 370:
+        ap.error(f"--steps must be 0 to 370 (the episode has 400 steps, 30 more are timed), got {args.steps}")
     envs = gym.make_vec(ID, num_envs=B, vectorization_mode="vector_entry_point")
     obs, _ = envs.reset(seed=0)
     policy = fe.NashNSBBCPolicy(fe.get_scenario(ID))
-    for _ in range(30):
+    for _ in range(args.steps):
         obs = envs.step(policy(obs))[0]
     arr = np.asarray(obs, float)
     T, gain, fs, ints, I, J = policy._kernel_settings()
@@ -102,8 +106,10 @@ def main(argv=None) -> int:
                 call()
                 ts.append(time.perf_counter() - t0)
             times[name].append(np.median(ts))
-    lines = [f"B = {B}, {ID}, states after 30 steps of the reference loop; median of {args.repeats} medians "
-             "of 30 calls", "", "| kernel | ms per call | µs per row |", "|---|---:|---:|"]
+    busy = int(outs[4].any(axis=(1, 2)).sum())              # rows with a task in charge (the last call's)
+    lines = [f"B = {B}, {ID}, states after {args.steps} steps of the reference loop ({busy} rows with a task in "
+             f"charge); median of {args.repeats} medians of 30 calls", "", "| kernel | ms per call | µs per row |",
+             "|---|---:|---:|"]
     for name in calls:
         t = float(np.median(times[name]))
         lines.append(f"| {name} | {1e3 * t:.2f} | {1e6 * t / B:.2f} |")

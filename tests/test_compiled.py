@@ -373,7 +373,10 @@ def test_the_block_solve_gives_the_dense_cholesky_bits(compiled):
             for a, b, s in ((I[p], I[p], 1.0), (J[p], J[p], 1.0), (I[p], J[p], -1.0), (J[p], I[p], -1.0)):
                 H[a * m:(a + 1) * m, b * m:(b + 1) * m] += s * 100.0 * np.outer(r_v[p], r_v[p])
         g = rng.normal(size=N * m)
-        order, starts = blocks(gap_o, w_o, gap_v, I, J)
+        n = N * m
+        order, starts = np.full(N, -1), np.full(N + 1, -1)
+        n_blocks = blocks(gap_o, w_o, gap_v, I, J, np.empty(N, np.int64), np.empty(N, np.bool_), order, starts)
+        starts = starts[:n_blocks + 1]
         binding = gap_v > 0
         n_comp, label = connected_components(coo_matrix((np.ones(binding.sum()), (I[binding], J[binding])),
                                                         shape=(N, N)), directed=False)
@@ -384,5 +387,11 @@ def test_the_block_solve_gives_the_dense_cholesky_bits(compiled):
         assert got == [w for w in want if w], (N, got, want)
         assert all(np.all(np.diff(b) > 0) for b in got)          # members ascending
         lone += (~involved).sum()
-        np.testing.assert_array_equal(block_solve(H, g, order, starts, m), dense(H.copy(), g))
+        step, want_step = np.empty(n), np.empty(n)
+        kept = H.copy()
+        block_solve(H, g, order, starts, n_blocks, m, np.empty(n, np.int64), np.empty((n, n)), np.empty(n),
+                    np.empty(n), step)
+        np.testing.assert_array_equal(H, kept)                  # the Hessian is read, not overwritten
+        dense(H.copy(), g, n, want_step)
+        np.testing.assert_array_equal(step, want_step)
     assert lone > 100                                         # vehicles outside every block were drawn

@@ -231,9 +231,8 @@ def _cost(x, u, r_o, b_o, w_o, r_v, b_v, I, J, w_v, gap_o, gap_v):
 
 
 @jit
-def _cholesky_solve(H, g):
-    """``H^-1 g`` for a symmetric positive definite ``H`` (n, n) (H is overwritten)."""
-    n = H.shape[0]
+def _cholesky_solve(H, g, n, y):
+    """``y[:n] = H^-1 g[:n]`` for the symmetric positive definite top-left ``H[:n, :n]`` (overwritten)."""
     for j in range(n):
         s = H[j, j]
         for k in range(j):
@@ -244,7 +243,8 @@ def _cholesky_solve(H, g):
             for k in range(j):
                 s -= H[i, k] * H[j, k]
             H[i, j] = s / H[j, j]
-    y = g.copy()
+    for i in range(n):
+        y[i] = g[i]
     for i in range(n):
         for k in range(i):
             y[i] -= H[i, k] * y[k]
@@ -253,22 +253,22 @@ def _cholesky_solve(H, g):
         for k in range(i + 1, n):
             y[i] -= H[k, i] * y[k]
         y[i] /= H[i, i]
-    return y
 
 
 @jit
-def _blocks(gap_o, w_o, gap_v, I, J):
+def _blocks(gap_o, w_o, gap_v, I, J, parent, involved, order, starts):
     """The Hessian's diagonal blocks: vehicles joined by binding pairs, each block's members ascending.
 
-    Returns ``order`` (the members of every block with a binding constraint, block after block,
-    blocks by their first member) and ``starts`` (``order[starts[b]:starts[b + 1]]`` is block
-    ``b``). A vehicle with nothing binding is in no block: its rows of the Hessian are the
-    identity's.
+    Fills ``order`` (N,) with the members of every block that has a binding constraint, block
+    after block, blocks by their first member, and ``starts`` (N + 1,) so that
+    ``order[starts[b]:starts[b + 1]]`` is block ``b``; returns the number of blocks. A vehicle
+    with nothing binding is in no block: its rows of the Hessian are the identity's.
+    ``parent`` (N,) and ``involved`` (N,) are scratch.
     """
     N, T = gap_o.shape
-    parent = np.arange(N)
-    involved = np.zeros(N, np.bool_)
     for i in range(N):
+        parent[i] = i
+        involved[i] = False
         for t in range(T):
             if gap_o[i, t] > 0 and w_o[i, t] > 0:
                 involved[i] = True
@@ -283,54 +283,49 @@ def _blocks(gap_o, w_o, gap_v, I, J):
                 b = parent[b]
             if a != b:
                 parent[max(a, b)] = min(a, b)                # a block's root is its first member
-    root = np.empty(N, np.int64)
-    for i in range(N):
+    for i in range(N):                                       # every vehicle straight to its root
         r = i
         while parent[r] != r:
             r = parent[r]
-        root[i] = r
-    order = np.empty(N, np.int64)
-    starts = np.empty(N + 1, np.int64)
+        parent[i] = r
     n_order = 0
     n_blocks = 0
     for r in range(N):
-        if not involved[r] or root[r] != r:
+        if not involved[r] or parent[r] != r:
             continue
         starts[n_blocks] = n_order
         n_blocks += 1
         for i in range(r, N):
-            if root[i] == r:
+            if parent[i] == r:
                 order[n_order] = i
                 n_order += 1
     starts[n_blocks] = n_order
-    return order[:n_order], starts[:n_blocks + 1]
+    return n_blocks
 
 
 @jit
-def _block_solve(H, g, order, starts, m):
-    """``H^-1 g`` for the Hessian ``H`` (n, n) of :func:`solve`, one block at a time (H is kept).
+def _block_solve(H, g, order, starts, n_blocks, m, rows, Hb, gb, yb, step):
+    """``step = H^-1 g`` for the Hessian ``H`` (n, n) of :func:`solve`, one block at a time (H is kept).
 
     Every entry of ``H`` outside the blocks is the identity's, so the dense Cholesky route adds
     and subtracts only exact zeros there: solving each block alone (its coordinates in the same
     ascending order) gives that route's bits, in a fraction of its n^3 / 6 operations.
+    ``rows``, ``gb``, ``yb`` (n,) and ``Hb`` (n, n) are scratch.
     """
-    step = g.copy()                                      # a vehicle outside every block: H^-1 g = g
-    for b in range(starts.shape[0] - 1):
+    for k in range(g.shape[0]):                          # a vehicle outside every block: H^-1 g = g
+        step[k] = g[k]
+    for b in range(n_blocks):
         size = (starts[b + 1] - starts[b]) * m
-        rows = np.empty(size, np.int64)
         for k in range(starts[b], starts[b + 1]):
             for c in range(m):
                 rows[(k - starts[b]) * m + c] = order[k] * m + c
-        Hb = np.empty((size, size))
-        gb = np.empty(size)
         for r in range(size):
             gb[r] = g[rows[r]]
             for q in range(size):
                 Hb[r, q] = H[rows[r], rows[q]]
-        yb = _cholesky_solve(Hb, gb)
+        _cholesky_solve(Hb, gb, size, yb)
         for r in range(size):
             step[rows[r]] = yb[r]
-    return step
 
 
 @jit
@@ -355,6 +350,10 @@ def solve(u0, r_o, b_o, weight_o, r_v, b_v, I, J, w_v, newton_steps):
     gv_new = np.empty(P)
     g = np.empty(n)
     H = np.empty((n, n))
+    # scratch of the block solve, allocated once per row (allocations cost what a small block's solve does)
+    parent, involved = np.empty(N, np.int64), np.empty(N, np.bool_)
+    order, starts = np.empty(N, np.int64), np.empty(N + 1, np.int64)
+    rows, gb, yb, step, Hb = np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty((n, n))
     for _ in range(newton_steps):
         # gradient: (a - u0) - sum_c w_c gap_c g_c
         gg = 0.0
@@ -395,8 +394,8 @@ def solve(u0, r_o, b_o, weight_o, r_v, b_v, I, J, w_v, newton_steps):
                             H[first[p] * m + c, second[p] * m + e] += sign * (w_v * (r_v[p, c] * r_v[p, e]))
         for k in range(n):
             H[k, k] += 1.0
-        order, starts = _blocks(gap_o, w_o, gap_v, I, J)
-        step = _block_solve(H, g, order, starts, m)
+        n_blocks = _blocks(gap_o, w_o, gap_v, I, J, parent, involved, order, starts)
+        _block_solve(H, g, order, starts, n_blocks, m, rows, Hb, gb, yb, step)
         slope = 0.0
         for k in range(n):
             slope += g[k] * step[k]
