@@ -71,6 +71,8 @@ def main(argv=None) -> int:
             f2[8] = vdist
         settings[name] = (f2, i2)
         policy_rows(arr, N, m, K, d, side_in, dp, dv, gain, f2, i2, I, J, *outs)        # compiled or cached
+    policy_rows(arr, N, m, K, d, side_in, dp, dv, gain, fs, ints, I, J, *outs)              # the full law's tasks
+    busy = int(outs[4].any(axis=(1, 2)).sum())                     # rows with a task in charge
     def split(lo, hi, f2=fs, i2=ints):
         s = slice(lo, hi)
         policy_rows(arr[s], N, m, K, d[s], side_in[s], dp[s], dv[s], gain, f2, i2, I, J, *(o[s] for o in outs))
@@ -106,7 +108,6 @@ def main(argv=None) -> int:
                 call()
                 ts.append(time.perf_counter() - t0)
             times[name].append(np.median(ts))
-    busy = int(outs[4].any(axis=(1, 2)).sum())              # rows with a task in charge (the last call's)
     lines = [f"B = {B}, {ID}, states after {args.steps} steps of the reference loop ({busy} rows with a task in "
              f"charge); median of {args.repeats} medians of 30 calls", "", "| kernel | ms per call | µs per row |",
              "|---|---:|---:|"]

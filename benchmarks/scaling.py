@@ -63,6 +63,11 @@ def step_times(scenario, B: int, repeats: int) -> tuple[float, float, float]:
 TABLES = ("gain", "steps", "obstacles", "episodes")
 
 
+def team_rows(args) -> list[int]:
+    """Triangle rows of the teams the step and episode tables run (3 to 55 vehicles, up to ``--rows``)."""
+    return [r for r in (2, 3, 4, 6, 8, 10) if r <= max(args.rows)]
+
+
 def episode_time(scenario, repeats: int) -> tuple[float, int]:
     """Seconds of one compiled episode of the reference (seed 0), and its steps with a task in charge."""
     policy = fe.NashNSBBCPolicy(scenario)
@@ -101,7 +106,7 @@ def gain_table(args) -> None:
 def steps_table(args, base) -> None:
     print(f"\n| vehicles (1 obstacle) | step, random [ms] | step + reference [ms] | step + switched layer [ms] | "
           f"B = {args.batch} |\n|---:|---:|---:|---:|---|")
-    for rows in [r for r in (2, 3, 4, 6, 8, 10) if r <= max(args.rows)]:
+    for rows in team_rows(args):
         sc = fe.get_scenario(base.id, formation=fe.triangle(rows))
         r, ref, sw = step_times(sc, args.batch, args.repeats)
         print(f"| {sc.formation.n_vehicles} | {1e3 * r:.2f} | {1e3 * ref:.2f} | {1e3 * sw:.2f} | |")
@@ -120,7 +125,7 @@ def obstacles_table(args, base) -> None:
 def episodes_table(args, base) -> None:
     print(f"\n| vehicles (1 obstacle) | one compiled episode of the reference [s] | steps with a task in charge | "
           f"{base.n_steps} steps |\n|---:|---:|---:|---|")
-    for rows in [r for r in (2, 3, 4, 6, 8, 10) if r <= max(args.rows)]:
+    for rows in team_rows(args):
         sc = fe.get_scenario(base.id, formation=fe.triangle(rows))
         t, active = episode_time(sc, args.repeats)
         print(f"| {sc.formation.n_vehicles} | {t:.4f} | {active} | |")
