@@ -330,7 +330,7 @@ def test_the_smooth_layers_screen_passes_only_rows_the_full_layer_leaves_alone(c
         settings = (k_p, k_d, thesis, 0.5, 1e4, 100.0, True, gap, True, vdist, I, J, ENCLOSING_PULL, NEWTON_STEPS)
         out, active, side = full(p, v, u, obs_p, obs_v, present, d, side_prev, *settings)
         untouched = np.array_equal(out, u) and not active.any() and not side.any()
-        if screen(p, v, u, obs_p, obs_v, present, d, k_p, k_d, True, gap, vdist, I, J):
+        if screen(p, v, u, obs_p, obs_v, present, d, k_p, k_d, True, gap, vdist):
             assert untouched
             passed += 1
         changed += not untouched
@@ -339,6 +339,42 @@ def test_the_smooth_layers_screen_passes_only_rows_the_full_layer_leaves_alone(c
         for a, b in zip(got, (out, active, side), strict=True):
             np.testing.assert_array_equal(a, b)
     assert passed >= 60 and changed >= 60, (passed, changed)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["jit", "python"])
+def test_the_pair_screen_decides_as_the_per_pair_test(compiled):
+    """The screen's passes over every pair of vehicles (``_no_pair_binds``) and every vehicle about
+    an obstacle (``_no_vehicle_binds``), written out to vectorise, decide exactly as the one-task
+    test ``_cannot_bind`` called task by task, the route they replaced, also within rounding of the
+    threshold (a pair placed at ``sigma = d + reach / k_p``)."""
+    from formation_env.compiled import smooth_nsb as kern
+
+    plain = (lambda f: f) if compiled else (lambda f: getattr(f, "py_func", f))
+    pairs, points, one = plain(kern._no_pair_binds), plain(kern._no_vehicle_binds), plain(kern._cannot_bind)
+    rng = np.random.default_rng(3)
+    k_p, k_d, d = 4.0, 4.0, 0.5
+    seen = {True: 0, False: 0}
+    for trial in range(400):
+        N, m = int(rng.integers(2, 8)), int(rng.integers(1, 4))
+        p = rng.normal(size=(N, m)) * rng.choice([0.5, 3.0, 10.0])
+        v, u = 0.05 * rng.normal(size=(N, m)), 0.05 * rng.normal(size=(N, m))
+        if trial % 2:                  # the last pair just at the threshold, a rounding either side
+            gap = p[-1] - p[0]
+            reach = k_d * np.abs(v[-1] - v[0]).sum() + np.abs(u[-1] - u[0]).sum()
+            sigma = d + reach / k_p + rng.choice([-1, 1]) * rng.uniform(0, 1e-8)
+            p[-1] = p[0] + gap / np.linalg.norm(gap) * sigma
+        each = all(one(p, v, i, p, v, j, d, float(np.abs(u[i] - u[j]).sum()), k_p, k_d)
+                   for i in range(N) for j in range(i + 1, N))
+        got = pairs(p, v, u, d, k_p, k_d)
+        assert bool(got) == each, trial
+        seen[each] += 1
+        # and every vehicle about one point: vehicle 0's state, moved to vehicle 0's threshold
+        c_p, c_v = p[-1].copy(), v[-1] + 0.01
+        each = all(one(p[:-1], v[:-1], i, c_p[None], c_v[None], 0, d, float(np.abs(u[i]).sum()), k_p, k_d)
+                   for i in range(N - 1))
+        assert bool(points(p[:-1], v[:-1], u[:-1], c_p, c_v, d, k_p, k_d)) == each, trial
+        seen[each] += 1
+    assert min(seen.values()) >= 200, seen
 
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["jit", "python"])

@@ -435,7 +435,9 @@ def _l1(x, i):
 @jit
 def _cannot_bind(p, v, i, c_p, c_v, j, d, u_bound, k_p, k_d):
     """True when the task of vehicle ``i`` about point ``j`` of (``c_p``, ``c_v``) surely neither
-    pushes nor binds for any command of size at most ``u_bound`` (False decides nothing).
+    pushes nor binds for any command of size at most ``u_bound`` (False decides nothing). The
+    screen runs this test written out over all vehicles (:func:`_no_vehicle_binds`,
+    :func:`_no_pair_binds`); this one-task form is its statement, and the tests' second route.
 
     Its least ``r^T q''`` is ``b = k_p (d - sigma) - k_d sigma' - centripetal`` (or
     ``k_p (d - sigma)``), at most ``k_p (d - sigma) + k_d |q'|``; ``r^T u >= -|u|``. So
@@ -457,7 +459,7 @@ def _cannot_bind(p, v, i, c_p, c_v, j, d, u_bound, k_p, k_d):
 
 
 @jit
-def _nothing_binds(p, v, u_nom, obs_p, obs_v, present, d, k_p, k_d, enclose, cluster_gap, vehicle_distance, I, J):
+def _nothing_binds(p, v, u_nom, obs_p, obs_v, present, d, k_p, k_d, enclose, cluster_gap, vehicle_distance):
     """A sufficient test that :func:`smooth_command` returns ``u_nom`` unchanged, no task in charge
     and no side kept: no clusters, and every task far enough that it can neither push nor bind.
 
@@ -474,21 +476,69 @@ def _nothing_binds(p, v, u_nom, obs_p, obs_v, present, d, k_p, k_d, enclose, clu
                 if present[k] and present[j] and not _dist(obs_p, k, obs_p, j) >= d[k] + d[j] + cluster_gap:
                     return False
     for i in range(N):
-        u_i = _l1(u_nom, i)
-        if not math.isfinite(u_i):
+        if not math.isfinite(_l1(u_nom, i)):
             return False
-        for k in range(K):
-            if present[k] and not _cannot_bind(p, v, i, obs_p, obs_v, k, d[k], u_i, k_p, k_d):
-                return False
-    if vehicle_distance >= 0:
-        m = p.shape[1]
-        for k in range(I.shape[0]):
+    for k in range(K):
+        if present[k] and not _no_vehicle_binds(p, v, u_nom, obs_p[k], obs_v[k], d[k], k_p, k_d):
+            return False
+    return vehicle_distance < 0 or _no_pair_binds(p, v, u_nom, vehicle_distance, k_p, k_d)
+
+
+@jit
+def _no_vehicle_binds(p, v, u_nom, c_p, c_v, d, k_p, k_d):
+    """:func:`_cannot_bind` for every vehicle about one point (``c_p``, ``c_v``, each (m,)) with
+    ``|u_i|_1`` as the command bound, written out like :func:`_no_pair_binds`."""
+    N, m = p.shape
+    ok = True
+    for i in range(N):
+        s2 = 0.0
+        v2 = 0.0
+        qd1 = 0.0
+        u1 = abs(u_nom[i, 0])
+        for c in range(m):
+            q = p[i, c] - c_p[c]
+            qd = v[i, c] - c_v[c]
+            s2 += q * q
+            v2 += qd * qd
+            qd1 += abs(qd)
+            if c:
+                u1 = u1 + abs(u_nom[i, c])
+        sigma = math.sqrt(s2)
+        reach = k_d * qd1 + u1
+        margin = 1e-9 * (1.0 + k_p * (sigma + d) + reach + v2 / max(sigma, 1e-12))
+        ok &= k_p * (sigma - d) > reach + margin
+    return ok
+
+
+@jit
+def _no_pair_binds(p, v, u_nom, d, k_p, k_d):
+    """:func:`_cannot_bind` for every pair of vehicles ``i < j``, its arithmetic written out, with
+    ``|u_i - u_j|_1`` as the command bound (a superset of any ``I``, ``J``: the test is symmetric).
+
+    No early exit and no index arrays: the loop body is straight-line code the compiler can
+    pipeline, about three times faster than one call per pair on a team of ten (measured; most
+    rows pass, so an exit would rarely come early).
+    """
+    N, m = p.shape
+    ok = True
+    for i in range(N):
+        for j in range(i + 1, N):
+            s2 = 0.0
+            v2 = 0.0
+            qd1 = 0.0
             du = 0.0
             for c in range(m):
-                du += abs(u_nom[I[k], c] - u_nom[J[k], c])
-            if not _cannot_bind(p, v, I[k], p, v, J[k], vehicle_distance, du, k_p, k_d):
-                return False
-    return True
+                q = p[i, c] - p[j, c]
+                qd = v[i, c] - v[j, c]
+                s2 += q * q
+                v2 += qd * qd
+                qd1 += abs(qd)
+                du += abs(u_nom[i, c] - u_nom[j, c])
+            sigma = math.sqrt(s2)
+            reach = k_d * qd1 + du
+            margin = 1e-9 * (1.0 + k_p * (sigma + d) + reach + v2 / max(sigma, 1e-12))
+            ok &= k_p * (sigma - d) > reach + margin
+    return ok
 
 
 @jit
@@ -502,8 +552,7 @@ def smooth_command(p, v, u_nom, obs_p, obs_v, present, d, side_prev, k_p, k_d, t
     and ``I``, ``J`` are the pairs ``i < j`` in ``np.triu_indices`` order. ``enclosing_pull`` and
     ``newton_steps`` are the array module's ``ENCLOSING_PULL`` and ``NEWTON_STEPS``.
     """
-    if _nothing_binds(p, v, u_nom, obs_p, obs_v, present, d, k_p, k_d, enclose, cluster_gap, vehicle_distance,
-                      I, J):
+    if _nothing_binds(p, v, u_nom, obs_p, obs_v, present, d, k_p, k_d, enclose, cluster_gap, vehicle_distance):
         u_out[:, :] = u_nom
         active_out[:, :] = False
         side_out[:, :] = 0.0
