@@ -8,7 +8,8 @@ Cases, all with 10 agents, interleaved and repeated (medians reported):
   with the reference controller computing every action (``Formation-MovingObstacle-v0``,
   one moving obstacle), with the options a user gets by default (``reference_info`` off
   unless asked for, so the reference runs once, in the loop); and at the largest B, random
-  actions with ``reference_info=True`` (the reference's action computed for the infos);
+  actions with ``reference_info=True`` (the reference's action computed for the infos), and
+  the reference loop timed over whole episodes, one per call (:func:`fe_vector_episodes`);
 * whole episodes one at a time: ``formation_env.simulate`` with the reference (and with zero
   actions) against navground's C++ ``world.run`` of the same team with ORCA and the moving
   obstacle (:func:`navground_world`), 400 steps of 0.1 s each; ``simulate`` runs as users get
@@ -51,8 +52,12 @@ POOL = 16  # pre-drawn random actions, cycled
 
 
 def _timed(step, seconds: float) -> float:
-    """Env steps per second of ``step()`` (which returns how many env steps it made)."""
-    for _ in range(3):
+    """Env steps per second of ``step()`` (which returns how many env steps it made).
+
+    Three warm-up calls first, or ``step.warmup`` (a whole-episode stepper warms up once, when
+    it is made: a call is a whole episode).
+    """
+    for _ in range(getattr(step, "warmup", 3)):
         step()
     done, t0 = 0, time.perf_counter()
     while True:
@@ -109,6 +114,32 @@ def fe_vector(B: int, reference: bool, reference_info: bool | None = None):
             box[0] = envs.step(policy(box[0]))[0]
         return B
 
+    return step
+
+
+def fe_vector_episodes(B: int):
+    """The reference loop of :func:`fe_vector` a whole episode per call (reset, then every step to
+    its end): every phase of the episode weighs what it weighs in a run. In the windowed case the
+    batch's copies meet the obstacle together, so a window lands in one phase (a step at the
+    encounter costs about three times one with no task near)."""
+    import gymnasium as gym
+
+    import formation_env as fe
+
+    envs = gym.make_vec(ID, num_envs=B, vectorization_mode="vector_entry_point")
+    policy = fe.NashNSBBCPolicy(fe.get_scenario(ID))
+    steps = fe.get_scenario(ID).n_steps
+    seed = [0]
+
+    def step():
+        obs, _ = envs.reset(seed=seed[0])
+        seed[0] += 1
+        for _ in range(steps):
+            obs = envs.step(policy(obs))[0]
+        return B * steps
+
+    envs.step(policy(envs.reset(seed=10**6)[0]))            # load the kernels before timing
+    step.warmup = 0
     return step
 
 
@@ -320,6 +351,7 @@ def main() -> None:
                  f"JaxMARL spread step B={B}": lambda B=B: jaxmarl_case(B, False, f"JaxMARL spread step B={B}")}
         if B == top:
             group[f"formation_env vector B={B}, random, reference_info=True"] = lambda B=B: fe_vector(B, False, True)
+            group[f"formation_env vector B={B}, reference, whole episodes"] = lambda B=B: fe_vector_episodes(B)
             group[f"numpy floor B={top}"] = lambda: numpy_floor(top)
         groups.append(group)
     steppers, skipped = [], []
@@ -363,7 +395,7 @@ def main() -> None:
         B = next((B for B in sizes if f"vector B={B}," in name), None)
         ours = name.startswith("formation_env")
         r = {"MPE2 simple_spread": ratio(name, "MPE2 simple_spread") if "PettingZoo" in name else None,
-             "navground ORCA": ratio(name, "navground ORCA episode") if ours and "episode" in name else None,
+             "navground ORCA": ratio(name, "navground ORCA episode") if ours and "simulate episode" in name else None,
              "VMAS same B": ratio(name, f"VMAS navigation B={B}") if B else None,
              "JaxMARL scan same B": ratio(name, f"JaxMARL spread scan B={B}") if B else None,
              "numpy floor": ratio(name, f"numpy floor B={top}") if B == top else None}
