@@ -452,8 +452,13 @@ def _cannot_bind(p, v, i, c_p, c_v, j, d, u_bound, k_p, k_d):
         s2 += q * q
         v2 += qd * qd
         qd1 += abs(qd)
+    return _beyond_reach(s2, v2, k_d * qd1 + u_bound, d, k_p)
+
+
+@jit
+def _beyond_reach(s2, v2, reach, d, k_p):
+    """``k_p (sigma - d) > reach`` with :func:`_cannot_bind`'s margin, from ``sigma^2`` and ``|q'|^2``."""
     sigma = math.sqrt(s2)
-    reach = k_d * qd1 + u_bound
     margin = 1e-9 * (1.0 + k_p * (sigma + d) + reach + v2 / max(sigma, 1e-12))
     return k_p * (sigma - d) > reach + margin
 
@@ -503,16 +508,13 @@ def _no_vehicle_binds(p, v, u_nom, c_p, c_v, d, k_p, k_d):
             qd1 += abs(qd)
             if c:
                 u1 = u1 + abs(u_nom[i, c])
-        sigma = math.sqrt(s2)
-        reach = k_d * qd1 + u1
-        margin = 1e-9 * (1.0 + k_p * (sigma + d) + reach + v2 / max(sigma, 1e-12))
-        ok &= k_p * (sigma - d) > reach + margin
+        ok &= _beyond_reach(s2, v2, k_d * qd1 + u1, d, k_p)
     return ok
 
 
 @jit
 def _no_pair_binds(p, v, u_nom, d, k_p, k_d):
-    """:func:`_cannot_bind` for every pair of vehicles ``i < j``, its arithmetic written out, with
+    """:func:`_cannot_bind` for every pair of vehicles ``i < j``, its sums written out, with
     ``|u_i - u_j|_1`` as the command bound (a superset of any ``I``, ``J``: the test is symmetric).
 
     No early exit and no index arrays: the loop body is straight-line code the compiler can
@@ -534,10 +536,7 @@ def _no_pair_binds(p, v, u_nom, d, k_p, k_d):
                 v2 += qd * qd
                 qd1 += abs(qd)
                 du += abs(u_nom[i, c] - u_nom[j, c])
-            sigma = math.sqrt(s2)
-            reach = k_d * qd1 + du
-            margin = 1e-9 * (1.0 + k_p * (sigma + d) + reach + v2 / max(sigma, 1e-12))
-            ok &= k_p * (sigma - d) > reach + margin
+            ok &= _beyond_reach(s2, v2, k_d * qd1 + du, d, k_p)
     return ok
 
 
