@@ -127,8 +127,8 @@ def fe_vector_episodes(B: int):
     import formation_env as fe
 
     envs = gym.make_vec(ID, num_envs=B, vectorization_mode="vector_entry_point")
-    policy = fe.NashNSBBCPolicy(fe.get_scenario(ID))
-    steps = fe.get_scenario(ID).n_steps
+    scenario = fe.get_scenario(ID)
+    policy, steps = fe.NashNSBBCPolicy(scenario), scenario.n_steps
     seed = [0]
 
     def step():
