@@ -372,7 +372,7 @@ def test_the_pair_screen_decides_as_the_per_pair_test(compiled):
         c_p, c_v = p[-1].copy(), v[-1] + 0.01
         each = all(one(p[:-1], v[:-1], i, c_p[None], c_v[None], 0, d, float(np.abs(u[i]).sum()), k_p, k_d)
                    for i in range(N - 1))
-        assert bool(points(p[:-1], v[:-1], u[:-1], c_p, c_v, d, k_p, k_d)) == each, trial
+        assert bool(points(p[:-1], v[:-1], u[:-1], c_p[None], c_v[None], 0, d, k_p, k_d)) == each, trial
         seen[each] += 1
     assert min(seen.values()) >= 200, seen
 

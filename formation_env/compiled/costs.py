@@ -13,7 +13,7 @@ import numpy as np
 from .jit import jit
 
 
-@jit
+@jit(inline=True)
 def edge_terms(err, heads, tails, leader, lam, per):
     """``per[r]`` (q + 2,) of one row's errors ``err`` (N, 2m): ``lam_r |e_head - e_tail|^2`` for
     the q edges, 0 for the padding row q, ``lam_{q+1} |e_leader|^2`` for the leader's tracking.
@@ -37,7 +37,7 @@ def edge_terms(err, heads, tails, leader, lam, per):
     per[q + 1] = s * lam[q + 1]
 
 
-@jit
+@jit(inline=True)
 def formation_term(per, incident, i):
     """Player i's formation cost rate: its incident edges' terms ``per`` summed in ``incident``'s
     order (the row's last entry, its tracking row, left out)."""

@@ -74,11 +74,18 @@ def wanted(compiled: bool | None, *, warn: bool) -> bool:
     return bool(compiled) or JIT          # NUMBA_DISABLE_JIT: the kernels would run as slow Python
 
 
-def jit(fn):
-    """``numba.njit(cache=True)`` of ``fn``, or ``fn`` itself without numba (same results)."""
+def jit(fn=None, *, inline: bool = False):
+    """``numba.njit(cache=True)`` of ``fn``, or ``fn`` itself without numba (same results).
+
+    ``@jit(inline=True)``: numba inlines the function into its callers (``inline="always"``).
+    A call between kernels passes every array by value and increfs and decrefs each one; in a
+    function called once per batch row with a score of arrays that cost more than its body.
+    """
+    if fn is None:
+        return lambda f: jit(f, inline=inline)
     if _numba is None:
         return fn
-    return _numba.njit(cache=True, nogil=True)(fn)
+    return _numba.njit(cache=True, nogil=True, inline="always" if inline else "never")(fn)
 
 
 _announced: set[str] = set()

@@ -24,7 +24,7 @@ from .jit import jit
 from .smooth_nsb import smooth_command
 
 
-@jit
+@jit(inline=True)
 def _error_product(p, v, pd, vd, dp, dv, shaped, gain, out):
     """``out = K e`` per axis (N, m), ``e`` the errors to the slots (less the shaped offset).
 
@@ -42,7 +42,7 @@ def _error_product(p, v, pd, vd, dp, dv, shaped, gain, out):
                 out[i, c] += gain[i, 2 * j + 1] * ev
 
 
-@jit
+@jit(inline=True)
 def policy_row(p, v, pd, vd, a_ref, obs_p, obs_v, present, d, side, dp, dv, gain, fs, ints, I, J,
                u, u_nash, act, sat, tasks, side_new, da):
     """One row's command: fills ``u``, ``u_nash`` (N, m), ``act``, ``sat`` (N,), ``tasks`` (N, T),
@@ -99,7 +99,9 @@ def policy_row(p, v, pd, vd, a_ref, obs_p, obs_v, present, d, side, dp, dv, gain
         smooth_command(p, v, u_nash, obs_p, obs_v, present, d, side, k_p, k_d, thesis, min_slide, w_obs, w_veh,
                        enclose, gap, team_sides, vdist, I, J, pull, newton, u, tasks, side_new)
         for i in range(N):
-            act[i] = tasks[i].any()
+            act[i] = False
+            for t in range(tasks.shape[1]):      # not tasks[i].any(): a view costs two refcount calls
+                act[i] = act[i] or tasks[i, t]
     else:
         u[:, :] = u_nash
         if not shaped:
@@ -125,20 +127,36 @@ def policy_rows(state, n, m, k, d, side_in, dp, dv, gain, fs, ints, I, J, u, u_n
     p, v, pd, vd = np.empty((n, m)), np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
     a_ref = np.empty(m)
     obs_p, obs_v, present = np.empty((k, m)), np.empty((k, m)), np.empty(k, np.bool_)
+    # the row's small inputs and outputs go through buffers of their own: a view of a batch
+    # row costs two refcount calls, more than copying a few numbers (the kept sides and the
+    # tasks, a hundred each, stay views)
+    d_b, dp_b, dv_b, da_b = np.empty(k), np.empty(m), np.empty(m), np.empty(m)
+    u_b, nash_b = np.empty((n, m)), np.empty((n, m))
+    act_b, sat_b = np.empty(n, np.bool_), np.empty(n, np.bool_)
     for b in range(state.shape[0]):
-        row = state[b]
         for i in range(n):
             for c in range(m):
-                p[i, c] = row[2 * m * i + c]
-                v[i, c] = row[2 * m * i + m + c]
-                pd[i, c] = row[zs + 2 * m * i + c]
-                vd[i, c] = row[zs + 2 * m * i + m + c]
+                p[i, c] = state[b, 2 * m * i + c]
+                v[i, c] = state[b, 2 * m * i + m + c]
+                pd[i, c] = state[b, zs + 2 * m * i + c]
+                vd[i, c] = state[b, zs + 2 * m * i + m + c]
         for c in range(m):
-            a_ref[c] = row[2 * zs + c]
+            a_ref[c] = state[b, 2 * zs + c]
+            dp_b[c] = dp[b, c]
+            dv_b[c] = dv[b, c]
         for j in range(k):
             for c in range(m):
-                obs_p[j, c] = row[ob0 + w * j + c]
-                obs_v[j, c] = row[ob0 + w * j + m + c]
-            present[j] = row[ob0 + w * j + 2 * m + 1] > 0.5
-        policy_row(p, v, pd, vd, a_ref, obs_p, obs_v, present, d[b], side_in[b], dp[b], dv[b], gain, fs, ints, I, J,
-                   u[b], u_nash[b], act[b], sat[b], tasks[b], side_out[b], da[b])
+                obs_p[j, c] = state[b, ob0 + w * j + c]
+                obs_v[j, c] = state[b, ob0 + w * j + m + c]
+            present[j] = state[b, ob0 + w * j + 2 * m + 1] > 0.5
+            d_b[j] = d[b, j]
+        policy_row(p, v, pd, vd, a_ref, obs_p, obs_v, present, d_b, side_in[b], dp_b, dv_b, gain, fs, ints, I, J,
+                   u_b, nash_b, act_b, sat_b, tasks[b], side_out[b], da_b)
+        for i in range(n):
+            act[b, i] = act_b[i]
+            sat[b, i] = sat_b[i]
+            for c in range(m):
+                u[b, i, c] = u_b[i, c]
+                u_nash[b, i, c] = nash_b[i, c]
+        for c in range(m):
+            da[b, c] = da_b[c]

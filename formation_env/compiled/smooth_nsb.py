@@ -463,7 +463,7 @@ def _beyond_reach(s2, v2, reach, d, k_p):
     return k_p * (sigma - d) > reach + margin
 
 
-@jit
+@jit(inline=True)
 def _nothing_binds(p, v, u_nom, obs_p, obs_v, present, d, k_p, k_d, enclose, cluster_gap, vehicle_distance):
     """A sufficient test that :func:`smooth_command` returns ``u_nom`` unchanged, no task in charge
     and no side kept: no clusters, and every task far enough that it can neither push nor bind.
@@ -484,14 +484,14 @@ def _nothing_binds(p, v, u_nom, obs_p, obs_v, present, d, k_p, k_d, enclose, clu
         if not math.isfinite(_l1(u_nom, i)):
             return False
     for k in range(K):
-        if present[k] and not _no_vehicle_binds(p, v, u_nom, obs_p[k], obs_v[k], d[k], k_p, k_d):
+        if present[k] and not _no_vehicle_binds(p, v, u_nom, obs_p, obs_v, k, d[k], k_p, k_d):
             return False
     return vehicle_distance < 0 or _no_pair_binds(p, v, u_nom, vehicle_distance, k_p, k_d)
 
 
-@jit
-def _no_vehicle_binds(p, v, u_nom, c_p, c_v, d, k_p, k_d):
-    """:func:`_cannot_bind` for every vehicle about one point (``c_p``, ``c_v``, each (m,)) with
+@jit(inline=True)
+def _no_vehicle_binds(p, v, u_nom, c_p, c_v, j, d, k_p, k_d):
+    """:func:`_cannot_bind` for every vehicle about point ``j`` of (``c_p``, ``c_v``) with
     ``|u_i|_1`` as the command bound, written out like :func:`_no_pair_binds`."""
     N, m = p.shape
     ok = True
@@ -501,8 +501,8 @@ def _no_vehicle_binds(p, v, u_nom, c_p, c_v, d, k_p, k_d):
         qd1 = 0.0
         u1 = abs(u_nom[i, 0])
         for c in range(m):
-            q = p[i, c] - c_p[c]
-            qd = v[i, c] - c_v[c]
+            q = p[i, c] - c_p[j, c]
+            qd = v[i, c] - c_v[j, c]
             s2 += q * q
             v2 += qd * qd
             qd1 += abs(qd)
@@ -512,7 +512,7 @@ def _no_vehicle_binds(p, v, u_nom, c_p, c_v, d, k_p, k_d):
     return ok
 
 
-@jit
+@jit(inline=True)
 def _no_pair_binds(p, v, u_nom, d, k_p, k_d):
     """:func:`_cannot_bind` for every pair of vehicles ``i < j``, its sums written out, with
     ``|u_i - u_j|_1`` as the command bound (a superset of any ``I``, ``J``: the test is symmetric).
@@ -540,7 +540,7 @@ def _no_pair_binds(p, v, u_nom, d, k_p, k_d):
     return ok
 
 
-@jit
+@jit(inline=True)
 def smooth_command(p, v, u_nom, obs_p, obs_v, present, d, side_prev, k_p, k_d, thesis, min_slide,
                    obstacle_weight, vehicle_weight, enclose, cluster_gap, team_sides, vehicle_distance, I, J,
                    enclosing_pull, newton_steps, u_out, active_out, side_out):
