@@ -29,15 +29,10 @@ import sys
 import time
 from pathlib import Path
 
-import gymnasium as gym
-import numpy as np
+from reference_kernel_parts import ID, B, kernel_inputs  # noqa: E402 - after the cache is set
 
-import formation_env as fe
 from formation_env.compiled.reference import policy_rows
 from formation_env.suite.evaluate import write_atomic
-
-ID = "Formation-MovingObstacle-v0"
-B = 4096
 
 
 def demangle(name: str) -> str:
@@ -67,21 +62,7 @@ def main(argv=None) -> int:
         print("profile_kernel.py: `perf` is not installed (apt install linux-tools-generic)", file=sys.stderr)
         return 2
     os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    envs = gym.make_vec(ID, num_envs=B, vectorization_mode="vector_entry_point")
-    obs, _ = envs.reset(seed=0)
-    policy = fe.NashNSBBCPolicy(fe.get_scenario(ID))
-    for _ in range(args.steps):
-        obs = envs.step(policy(obs))[0]
-    arr = np.asarray(obs, float)
-    T, gain, fs, ints, I, J = policy._kernel_settings()
-    lay = policy.layout
-    mem = policy._memory(arr[:, -1])
-    d = np.ascontiguousarray(policy.params.safety_radius(lay.obstacle_radii(arr)), dtype=float)
-    side_in = np.ascontiguousarray(mem["side_in"])
-    dp, dv = np.ascontiguousarray(mem["dp"]), np.ascontiguousarray(mem["dv"])
-    N, m, K = lay.n, lay.m, lay.k
-    outs = [np.empty((B, N, m)), np.empty((B, N, m)), np.empty((B, N), bool), np.empty((B, N), bool),
-            np.empty((B, N, T), bool), np.empty_like(side_in), np.empty((B, m))]
+    _, arr, (T, gain, fs, ints, I, J), (N, m, K), (d, side_in, dp, dv), outs = kernel_inputs(args.steps)
 
     def call():
         policy_rows(arr, N, m, K, d, side_in, dp, dv, gain, fs, ints, I, J, *outs)

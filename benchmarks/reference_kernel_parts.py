@@ -36,6 +36,28 @@ ID = "Formation-MovingObstacle-v0"
 B = 4096
 
 
+def kernel_inputs(steps: int):
+    """The batched kernel's inputs after ``steps`` steps of the reference loop at B = 4,096:
+    ``policy, states, settings (T, gain, fs, ints, I, J), (N, m, K), (d, side_in, dp, dv), outputs``."""
+    envs = gym.make_vec(ID, num_envs=B, vectorization_mode="vector_entry_point")
+    obs, _ = envs.reset(seed=0)
+    policy = fe.NashNSBBCPolicy(fe.get_scenario(ID))
+    for _ in range(steps):
+        obs = envs.step(policy(obs))[0]
+    arr = np.asarray(obs, float)
+    settings = policy._kernel_settings()
+    lay = policy.layout
+    N, m, K = lay.n, lay.m, lay.k
+    mem = policy._memory(arr[:, -1])
+    d = np.ascontiguousarray(policy.params.safety_radius(lay.obstacle_radii(arr)), dtype=float)
+    side_in = np.ascontiguousarray(mem["side_in"])
+    dp, dv = np.ascontiguousarray(mem["dp"]), np.ascontiguousarray(mem["dv"])
+    T = settings[0]
+    outs = [np.empty((B, N, m)), np.empty((B, N, m)), np.empty((B, N), bool), np.empty((B, N), bool),
+            np.empty((B, N, T), bool), np.empty_like(side_in), np.empty((B, m))]
+    return policy, arr, settings, (N, m, K), (d, side_in, dp, dv), outs
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -46,21 +68,7 @@ def main(argv=None) -> int:
         ap.error(f"--repeats must be at least 1, got {args.repeats}")
     if not 0 <= args.steps <= 370:
         ap.error(f"--steps must be 0 to 370 (the episode has 400 steps, 30 more are timed), got {args.steps}")
-    envs = gym.make_vec(ID, num_envs=B, vectorization_mode="vector_entry_point")
-    obs, _ = envs.reset(seed=0)
-    policy = fe.NashNSBBCPolicy(fe.get_scenario(ID))
-    for _ in range(args.steps):
-        obs = envs.step(policy(obs))[0]
-    arr = np.asarray(obs, float)
-    T, gain, fs, ints, I, J = policy._kernel_settings()
-    lay = policy.layout
-    N, m, K = lay.n, lay.m, lay.k
-    mem = policy._memory(arr[:, -1])
-    d = np.ascontiguousarray(policy.params.safety_radius(lay.obstacle_radii(arr)), dtype=float)
-    side_in = np.ascontiguousarray(mem["side_in"])
-    dp, dv = np.ascontiguousarray(mem["dp"]), np.ascontiguousarray(mem["dv"])
-    outs = [np.empty((B, N, m)), np.empty((B, N, m)), np.empty((B, N), bool), np.empty((B, N), bool),
-            np.empty((B, N, T), bool), np.empty_like(side_in), np.empty((B, m))]
+    policy, arr, (T, gain, fs, ints, I, J), (N, m, K), (d, side_in, dp, dv), outs = kernel_inputs(args.steps)
     cases = {"the full law": (2, None), "no vehicle pairs": (2, -1.0), "Nash product only": (1, None),
              "zero floor (loop, row copies, outputs)": (0, None)}
     settings = {}
