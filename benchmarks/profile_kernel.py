@@ -22,6 +22,7 @@ import tempfile
 os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="formation_env-profile-")   # before numba loads
 
 import argparse
+import atexit
 import re
 import shutil
 import subprocess
@@ -33,6 +34,9 @@ from reference_kernel_parts import ID, B, kernel_inputs  # noqa: E402 - after th
 
 from formation_env.compiled.reference import policy_rows
 from formation_env.suite.evaluate import write_atomic
+
+atexit.register(shutil.rmtree, os.environ["NUMBA_CACHE_DIR"], ignore_errors=True)   # the fresh compile's cache
+HZ = 4999                                                                            # perf's sampling rate
 
 
 def demangle(name: str) -> str:
@@ -73,25 +77,29 @@ def main(argv=None) -> int:
     symbols = sorted((library.get_pointer_to_function(f.name), f.name)
                      for f in library._final_module.functions if not f.is_declaration)
     symbols = [(a, n) for a, n in symbols if a]
-    with open(f"/tmp/perf-{os.getpid()}.map", "w") as fh:       # perf's map for JIT code
+    perf_map = Path(f"/tmp/perf-{os.getpid()}.map")          # perf's map for JIT code
+    with open(perf_map, "w") as fh:
         for k, (a, n) in enumerate(symbols):
             size = symbols[k + 1][0] - a if k + 1 < len(symbols) else 1 << 16
             fh.write(f"{a:x} {size:x} {n}\n")
-    with tempfile.TemporaryDirectory() as tmp:
-        data = Path(tmp) / "perf.data"
-        rec = subprocess.Popen(["perf", "record", "-q", "-F", "4999", "-p", str(os.getpid()), "-o", str(data),
-                                "--", "sleep", str(args.seconds)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        calls, t0 = 0, time.perf_counter()
-        while rec.poll() is None:
-            call()
-            calls += 1
-        elapsed = time.perf_counter() - t0
-        if rec.returncode != 0:
-            print(f"profile_kernel.py: perf record failed: {rec.stderr.read().decode().strip()}", file=sys.stderr)
-            return 2
-        report = subprocess.run(["perf", "report", "-i", str(data), "--no-children", "--sort", "symbol", "--stdio"],
-                                capture_output=True, text=True, check=True).stdout
-    os.unlink(f"/tmp/perf-{os.getpid()}.map")
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            data = Path(tmp) / "perf.data"
+            rec = subprocess.Popen(["perf", "record", "-q", "-F", str(HZ), "-p", str(os.getpid()), "-o", str(data),
+                                    "--", "sleep", str(args.seconds)], stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.PIPE)
+            calls, t0 = 0, time.perf_counter()
+            while rec.poll() is None:
+                call()
+                calls += 1
+            elapsed = time.perf_counter() - t0
+            if rec.returncode != 0:
+                print(f"profile_kernel.py: perf record failed: {rec.stderr.read().decode().strip()}", file=sys.stderr)
+                return 2
+            report = subprocess.run(["perf", "report", "-i", str(data), "--no-children", "--sort", "symbol",
+                                     "--stdio"], capture_output=True, text=True, check=True).stdout
+    finally:
+        perf_map.unlink(missing_ok=True)
     shares: dict[str, float] = {}
     for line in report.splitlines():
         hit = re.match(r"\s*([\d.]+)%\s+\[\.\]\s+(\S+)", line)
@@ -101,7 +109,7 @@ def main(argv=None) -> int:
     per_row = 1e6 * elapsed / max(calls, 1) / B
     lines = [f"B = {B}, {ID}, states after {args.steps} steps of the reference loop ({busy} rows with a task "
              f"in charge); one thread; {calls} calls of the batched kernel in {elapsed:.1f} s "
-             f"({per_row:.2f} µs per row); perf samples at 4,999 Hz", "",
+             f"({per_row:.2f} µs per row); perf samples at {HZ:,} Hz", "",
              "| function | share of samples | µs per row |", "|---|---:|---:|"]
     for name, share in sorted(shares.items(), key=lambda kv: -kv[1]):
         if share >= 0.5:

@@ -78,8 +78,8 @@ def jit(fn=None, *, inline: bool = False):
     """``numba.njit(cache=True)`` of ``fn``, or ``fn`` itself without numba (same results).
 
     ``@jit(inline=True)``: numba inlines the function into its callers (``inline="always"``).
-    A call between kernels passes every array by value and increfs and decrefs each one; in a
-    function called once per batch row with a score of arrays that cost more than its body.
+    A call between kernels passes every array by value and increfs and decrefs each one: for a
+    function called once per batch row with a score of arrays, those calls cost more than its body.
     """
     if fn is None:
         return lambda f: jit(f, inline=inline)
