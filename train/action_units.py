@@ -31,6 +31,8 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+from gymnasium import spaces
+from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 import formation_env as fe
 from formation_env._validate import positive
@@ -75,3 +77,29 @@ def resolve(action_scale, scenario: str, seed: int = 0, episodes: int = CHECK_EP
     if action_scale == "u_max":
         return float(fe.get_scenario(scenario).u_max)
     return float(action_scale)
+
+
+class ScaledActions(BaseParallelWrapper):
+    """A PettingZoo parallel env whose actions are in units of ``scale`` m/s^2.
+
+    Every agent's action space is the box ``±u_max / scale`` (one object, as PettingZoo's API
+    asks); :meth:`step` sends ``scale`` times each action to the env, which refuses what lies
+    beyond ``±u_max`` (up to its rounding slack) as it would unscaled.
+    """
+
+    def __init__(self, env, scale: float) -> None:
+        super().__init__(env)
+        positive("scale", scale)
+        self.scale = float(scale)
+        lim = env.unwrapped.scenario.u_max
+        first = env.action_space(env.possible_agents[0])
+        self._box = spaces.Box(-lim / self.scale, lim / self.scale, first.shape, np.float32)
+
+    def action_space(self, agent):
+        self.env.action_space(agent)                      # an unknown agent fails as in the env
+        return self._box
+
+    def step(self, actions):
+        if not isinstance(actions, dict):
+            return self.env.step(actions)                 # the env's own error
+        return self.env.step({a: self.scale * np.asarray(u, dtype=float) for a, u in actions.items()})

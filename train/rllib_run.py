@@ -42,14 +42,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-from gymnasium import spaces
-from pettingzoo.utils.wrappers import BaseParallelWrapper
-
 from formation_env._validate import integer, positive, text
 from formation_env.errors import FormationEnvError, InvalidArgumentError
 
 from . import action_units, objective
+from .action_units import ScaledActions
 from .files import (
     append_row,
     changed_fields,
@@ -137,32 +134,6 @@ class RLlibConfig:
     @classmethod
     def from_file(cls, path, **overrides) -> RLlibConfig:
         return config_from_data(cls, read_json_object(path), overrides)
-
-
-class ScaledActions(BaseParallelWrapper):
-    """A PettingZoo parallel env whose actions are in units of ``scale`` m/s^2.
-
-    Every agent's action space is the box ``±u_max / scale`` (one object, as PettingZoo's API
-    asks); :meth:`step` sends ``scale`` times each action to the env, which refuses what lies
-    beyond ``±u_max`` (up to its rounding slack) as it would unscaled.
-    """
-
-    def __init__(self, env, scale: float) -> None:
-        super().__init__(env)
-        positive("scale", scale)
-        self.scale = float(scale)
-        lim = env.unwrapped.scenario.u_max
-        first = env.action_space(env.possible_agents[0])
-        self._box = spaces.Box(-lim / self.scale, lim / self.scale, first.shape, np.float32)
-
-    def action_space(self, agent):
-        self.env.action_space(agent)                      # an unknown agent fails as in the env
-        return self._box
-
-    def step(self, actions):
-        if not isinstance(actions, dict):
-            return self.env.step(actions)                 # the env's own error
-        return self.env.step({a: self.scale * np.asarray(u, dtype=float) for a, u in actions.items()})
 
 
 def make_env(env_config: dict):
