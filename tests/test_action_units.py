@@ -27,6 +27,17 @@ def test_the_reference_unit_is_the_99th_percentile_of_the_references_commands():
     assert action_units.resolve("reference", SID) < 0.5 * fe.get_scenario(SID).u_max
 
 
+def test_the_effort_unit_is_the_size_above_which_half_the_references_effort_lies():
+    u = np.abs(np.stack([fe.simulate("Formation-Free-v0", fe.make_policy("nash-nsb-all", "Formation-Free-v0"),
+                                     seed=s).u for s in range(8)])).ravel()
+    q = action_units.resolve("effort", "Formation-Free-v0")
+    total = (u * u).sum()
+    # the weighted median's defining property, from the episodes one by one
+    assert (u[u < q] ** 2).sum() < 0.5 * total <= (u[u <= q] ** 2).sum()
+    # on Free the reference's cost lies in its first second's few large commands
+    assert q > 3 * action_units.resolve("reference", "Formation-Free-v0")
+
+
 @pytest.mark.parametrize("mode", ["joint", "shared"])
 def test_one_action_unit_is_action_scale_metres_per_second_squared(mode):
     s, u_max = 0.4, 10.0

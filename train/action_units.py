@@ -16,6 +16,13 @@ A config's ``action_scale`` sets the unit instead:
     the objective check's episodes (the training distribution: the scenario unperturbed,
     seeded like the first training copies, :mod:`train.objective`): one unit is a large
     command of the controller the learner is compared with.
+``"effort"``
+    The effort-weighted median of the same ``|u_ik|``: half of the reference's control effort
+    (``Σ u_ik^2``) comes from components larger than one unit. Where the reference's cost lies in
+    a few large commands among many tiny ones (on ``Formation-Free-v0`` the first second's
+    corrections of up to 1.3 m/s^2, then commands of 0.01), this is the scale of those few:
+    0.54 m/s^2 there against the 99th percentile's 0.12; on ``Formation-RandomObstacles-v0``
+    0.71 against 0.89.
 ``"u_max"``
     Release 0.1's unit: ``±1`` is the actuator bound.
 a number
@@ -42,20 +49,32 @@ from .objective import CHECK_EPISODES
 #: which quantile of the reference's |u| components is one action unit
 QUANTILE = 0.99
 #: the named choices of ``action_scale``
-NAMED = ("reference", "u_max")
+NAMED = ("reference", "effort", "u_max")
 
 
 @functools.lru_cache(maxsize=32)
-def reference_scale(scenario: str, seed: int = 0, episodes: int = CHECK_EPISODES) -> float:
-    """:data:`QUANTILE` of ``|u_ik|`` of the scenario's reference over episodes seeded ``seed, seed + 1, ...``."""
+def _reference_commands(scenario: str, seed: int, episodes: int) -> np.ndarray:
+    """Every ``|u_ik|`` of the scenario's reference over episodes seeded ``seed, seed + 1, ...``, sorted."""
     sc = fe.get_scenario(scenario)
     results = fe.simulate_batch(sc, fe.make_policy(sc.reference_policy, sc), list(range(seed, seed + episodes)))
-    u = np.abs(np.concatenate([r.u.reshape(-1) for r in results]))
-    q = float(np.quantile(u, QUANTILE))
+    return np.sort(np.abs(np.concatenate([r.u.reshape(-1) for r in results])))
+
+
+def reference_scale(scenario: str, seed: int = 0, episodes: int = CHECK_EPISODES, weighting: str = "count") -> float:
+    """:data:`QUANTILE` of the reference's ``|u_ik|`` (``weighting="count"``), or their effort-weighted
+    median (``"effort"``: the size above which half of ``Σ u_ik^2`` lies)."""
+    u = _reference_commands(fe.get_scenario(scenario).id, int(seed), int(episodes))
+    if weighting == "count":
+        q, name, what = float(np.quantile(u, QUANTILE)), "reference", f"at the {QUANTILE} quantile"
+    elif weighting == "effort":
+        effort = np.cumsum(u * u)
+        q = float(u[np.searchsorted(effort, 0.5 * effort[-1])]) if effort[-1] > 0 else 0.0
+        name, what = "effort", "everywhere"
+    else:
+        raise fe.InvalidArgumentError(f"weighting must be 'count' or 'effort', got {weighting!r}")
     if not q > 0:
-        raise fe.InvalidArgumentError(
-            f"action_scale='reference': the reference's commands on {scenario} are 0 at the {QUANTILE} quantile; "
-            f"give action_scale in m/s^2 or 'u_max'")
+        raise fe.InvalidArgumentError(f"action_scale={name!r}: the reference's commands on {scenario} are 0 {what}; "
+                                      f"give action_scale in m/s^2 or 'u_max'")
     return q
 
 
@@ -72,8 +91,9 @@ def check_action_scale(value) -> None:
 def resolve(action_scale, scenario: str, seed: int = 0, episodes: int = CHECK_EPISODES) -> float:
     """The unit in m/s^2 that ``action_scale`` names for a scenario and training seed."""
     check_action_scale(action_scale)
-    if action_scale == "reference":
-        return reference_scale(fe.get_scenario(scenario).id, int(seed), int(episodes))
+    if action_scale in ("reference", "effort"):
+        return reference_scale(fe.get_scenario(scenario).id, int(seed), int(episodes),
+                               "count" if action_scale == "reference" else "effort")
     if action_scale == "u_max":
         return float(fe.get_scenario(scenario).u_max)
     return float(action_scale)

@@ -84,7 +84,7 @@ class RLlibConfig:
     lr, gamma : float
     hidden : list of int
         Hidden layer sizes of the policy and value networks.
-    action_scale : {"reference", "u_max"} or float
+    action_scale : {"reference", "effort", "u_max"} or float
         The unit of the action, m/s^2 per unit (:mod:`train.action_units`).
     collision_penalty : float or None
         Per vehicle-step in contact; ``None`` (default): priced from the reference

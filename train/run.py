@@ -108,11 +108,11 @@ class TrainConfig:
         default), so that the learner corrects the reference only where that pays.
     residual_scale : float
         Residual and deviate modes: m/s^2 per unit of the residual action.
-    action_scale : {"reference", "u_max"} or float
+    action_scale : {"reference", "effort", "u_max"} or float
         Joint and shared modes: the unit of the action, m/s^2 per unit (:mod:`train.action_units`).
         ``"reference"`` (default): the 99th percentile of the reference's command components
-        on the training distribution; ``"u_max"``: release 0.1's ``[-1, 1]`` box. The resolved
-        number goes to ``meta.json``.
+        on the training distribution; ``"effort"``: their effort-weighted median; ``"u_max"``:
+        release 0.1's ``[-1, 1]`` box. The resolved number goes to ``meta.json``.
     normalize : bool
         VecNormalize on observations and rewards.
     bc_samples, bc_epochs : int
