@@ -1,9 +1,8 @@
-"""BenchMARL on every scenario: the task's env passes TorchRL's checks, its state is the team's
-frame, its actions are in the reference's units, and MAPPO and IPPO run from the command line."""
+"""BenchMARL on every scenario: the task's env passes TorchRL's checks, clips to its box, prices
+contacts, and MAPPO and IPPO run from the command line (the env itself: test_torchrl_env.py)."""
 
 import json
 
-import numpy as np
 import pytest
 
 pytest.importorskip("benchmarl")
@@ -12,11 +11,8 @@ import formation_env as fe  # noqa: E402
 from train.benchmarl_run import algorithm_config, experiment_config  # noqa: E402
 from train.benchmarl_run import main as benchmarl_main  # noqa: E402
 from train.benchmarl_task import GROUP, FormationTask, formation_task  # noqa: E402
-from train.features import critic_features  # noqa: E402
 
 SID = "Formation-MovingObstacle-v0"
-# TorchRL names the PettingZoo version it was tested with (1.24.3); this package needs 1.24 or later
-pytestmark = pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested")
 
 
 def _env(sid, scale=0.5, penalty=10.0, transforms=False):
@@ -40,39 +36,29 @@ def test_every_scenarios_task_env_passes_torchrls_check_env_specs(sid):
     assert task.max_steps(env) == fe.get_scenario(sid).n_steps
 
 
-def test_one_group_of_every_vehicle_and_the_state_in_the_teams_frame():
+def test_one_group_of_every_vehicle_and_the_state_apart_from_the_observations():
     task, env = _env(SID)
     n = fe.get_scenario(SID).formation.n_vehicles
     assert task.group_map(env) == {GROUP: [f"vehicle_{i}" for i in range(n)]}
     assert "state" not in task.observation_spec(env).keys()
-    td = env.reset()
-    raw = env._env.unwrapped.state()                                      # the PettingZoo env's global state
-    pz = env._env.unwrapped
-    want = critic_features(raw[None], pz._ep.core.layout, pz.scenario.formation.leader)[0, :-n]
-    np.testing.assert_allclose(td["state"].numpy(), want, rtol=0, atol=0)
-    assert td["state"].shape[-1] == task.state_spec(env)["state"].shape[-1] == want.size
+    assert set(task.observation_spec(env)[GROUP].keys()) == {"observation"}
+    assert task.state_spec(env)["state"].shape == env.observation_spec["state"].shape[1:]     # one copy's
 
 
-def test_actions_are_the_reference_units_clipped_to_the_box():
-    scale = 0.25
-    _, env = _env(SID, scale=scale, transforms=True)
-    plain = fe.parallel_env(SID, reference_info=False, collision_penalty=10.0)
-    td = env.reset()
-    plain.reset(seed=0)
-    n = len(plain.possible_agents)
+def test_the_task_clips_actions_to_the_box():
     import torch
 
-    act = torch.full((n, 2), 1.5)                                         # 1.5 units: 0.375 m/s^2
-    act[0] = 1e6                                                          # far beyond the box: clipped to u_max
+    scale = 0.25
+    _, env = _env(SID, scale=scale, transforms=True)
+    _, plain = _env(SID, scale=scale)
+    td, ref = env.reset(), plain.reset()
+    act = torch.full(ref[GROUP, "observation"].shape[:-1] + (2,), 1.5)
+    act[:, 0] = 1e6                                        # far beyond the box: clipped to its edge, u_max
     td[GROUP, "action"] = act
-    out = env.step(td)
-    u = {a: np.full(2, 1.5 * scale) for a in plain.possible_agents}
-    u["vehicle_0"] = np.full(2, plain.unwrapped.scenario.u_max)
-    obs, rew, *_ = plain.step(u)
-    np.testing.assert_allclose(out["next", GROUP, "observation"].numpy(),
-                               np.stack([obs[a] for a in plain.possible_agents]), rtol=1e-6, atol=1e-6)
-    np.testing.assert_allclose(out["next", GROUP, "reward"].numpy().ravel(),
-                               np.array([rew[a] for a in plain.possible_agents]), rtol=1e-6)
+    ref[GROUP, "action"] = act.clamp(max=fe.get_scenario(SID).u_max / scale)
+    out, want = env.step(td), plain.step(ref)
+    assert torch.equal(out["next", GROUP, "observation"], want["next", GROUP, "observation"])
+    assert torch.equal(out["next", GROUP, "reward"], want["next", GROUP, "reward"])
 
 
 def test_ppo_explores_unsquashed_in_the_action_units():

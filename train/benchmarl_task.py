@@ -9,9 +9,11 @@
     Experiment(task=task, algorithm_config=MappoConfig.get_from_yaml(), model_config=MlpConfig.get_from_yaml(),
                critic_model_config=MlpConfig.get_from_yaml(), seed=0, config=ExperimentConfig.get_from_yaml()).run()
 
-or ``python -m train.benchmarl_run`` (:mod:`train.benchmarl_run`). An env of the task is TorchRL's
-``PettingZooWrapper`` of ``formation_env.parallel_env(scenario)``, shaped as the rest of ``train``
-shapes what a learner meets:
+or ``python -m train.benchmarl_run`` (:mod:`train.benchmarl_run`). A task's env is
+:class:`train.torchrl_env.FormationTorchRLEnv`: BenchMARL's copies of the scenario in one batch
+of the batched core (TorchRL's ``PettingZooWrapper`` in a ``SerialEnv`` would step them one at
+a time; ``benchmarks/torchrl_env.py`` times both), shaped as the rest of ``train`` shapes what a
+learner meets:
 
 * one group, ``"agents"``, holding every vehicle: BenchMARL shares a group's actor parameters,
   so this is parameter sharing, as ``train.run``'s ``shared`` mode;
@@ -24,9 +26,8 @@ shapes what a learner meets:
   not, is the global state in the team's frame (:func:`train.features.critic_features` without
   the vehicle's index: the errors, the obstacles relative to the leader's slot, the reference's
   acceleration), not the raw state, whose absolute positions and time grow along an episode;
-* float64 entries are cast to float32 (BenchMARL's networks are float32), and actions are
-  clipped to the box, as SB3 clips them: :mod:`train.benchmarl_run` gives PPO an unsquashed
-  Gaussian, so that its exploration is in the reference's units (BenchMARL's default, a tanh
+* actions are clipped to the box, as SB3 clips them: :mod:`train.benchmarl_run` gives PPO an
+  unsquashed Gaussian, so that its exploration is in the reference's units (BenchMARL's default, a tanh
   squashed onto the box, would explore over the whole ``±u_max``, the ill-conditioning
   :mod:`train.action_units` removes). Its SAC and DDPG squash onto the box.
 
@@ -39,60 +40,34 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass
 
-import numpy as np
 from benchmarl.environments.common import TaskClass
-from gymnasium import spaces
-from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 import formation_env as fe
-from formation_env._validate import positive
 
 from . import action_units, objective
-from .action_units import ScaledActions
-from .features import critic_features
+from .torchrl_env import GROUP
 
 #: BenchMARL's algorithms with continuous actions, by the name the CLI takes
 ALGORITHMS = ("mappo", "ippo", "masac", "isac", "maddpg", "iddpg")
-#: the one group every vehicle is in
-GROUP = "agents"
-
-
-class TeamFrameState(BaseParallelWrapper):
-    """A parallel env whose :meth:`state` is the team's-frame state of :func:`train.features.critic_features`."""
-
-    def __init__(self, env) -> None:
-        super().__init__(env)
-        self._layout = env.unwrapped._ep.core.layout
-        self._leader = env.unwrapped.scenario.formation.leader
-        n = len(env.possible_agents)
-        self._dim = critic_features(np.zeros((1, self._layout.dim)), self._layout, self._leader).shape[1] - n
-        self.state_space = spaces.Box(-np.inf, np.inf, (self._dim,), np.float32)
-
-    def state(self) -> np.ndarray:
-        return critic_features(self.env.state()[None], self._layout, self._leader)[0, :self._dim]
-
-
-def make_env(scenario: str, action_scale: float, collision_penalty: float):
-    """The PettingZoo parallel env a task's TorchRL env wraps (see the module docstring)."""
-    positive("action_scale", action_scale)
-    env = fe.parallel_env(scenario, reference_info=False, collision_penalty=collision_penalty)
-    return TeamFrameState(ScaledActions(env, action_scale))
 
 
 class FormationTask(TaskClass):
     """A BenchMARL task of one scenario; ``config``: ``scenario``, ``action_scale``, ``collision_penalty``."""
 
     def get_env_fun(self, num_envs, continuous_actions, seed, device):
-        from torchrl.envs import PettingZooWrapper
-        from torchrl.envs.libs.pettingzoo import MarlGroupMapType
+        from .torchrl_env import FormationTorchRLEnv
 
         if not continuous_actions:
             raise fe.InvalidArgumentError("formation_env's actions are accelerations: use a continuous-action "
                                           f"algorithm ({', '.join(ALGORITHMS)})")
         cfg = copy.deepcopy(self.config)
-        return lambda: PettingZooWrapper(env=make_env(cfg["scenario"], cfg["action_scale"], cfg["collision_penalty"]),
-                                         return_state=True, group_map=MarlGroupMapType.ALL_IN_ONE_GROUP,
-                                         seed=seed, device=device)
+
+        def make():
+            env = FormationTorchRLEnv(cfg["scenario"], num_envs, action_scale=cfg["action_scale"],
+                                      collision_penalty=cfg["collision_penalty"], device=device)
+            env.set_seed(seed)
+            return env
+        return make
 
     def supports_continuous_actions(self) -> bool:
         return True
@@ -109,19 +84,16 @@ class FormationTask(TaskClass):
     def group_map(self, env) -> dict:
         return env.group_map
 
+    # BenchMARL reads the specs of one copy (a group's shape is its number of agents)
     def observation_spec(self, env):
-        spec = env.observation_spec.clone()
-        for group in self.group_map(env):
-            for key in list(spec[group].keys()):
-                if key != "observation":
-                    del spec[group][key]
+        spec = env.full_observation_spec_unbatched.clone()
         del spec["state"]
         return spec
 
     def state_spec(self, env):
         from torchrl.data import Composite
 
-        return Composite({"state": env.observation_spec["state"].clone()})
+        return Composite({"state": env.full_observation_spec_unbatched["state"].clone()})
 
     def info_spec(self, env):
         return None
@@ -130,14 +102,14 @@ class FormationTask(TaskClass):
         return None
 
     def action_spec(self, env):
-        return env.full_action_spec
+        return env.full_action_spec_unbatched
 
     def get_env_transforms(self, env) -> list:
-        from torchrl.envs import ClipTransform, DoubleToFloat
+        from torchrl.envs import ClipTransform
 
         # an unsquashed Gaussian (PPO here, as SB3's) may sample beyond the box: clipped to it, as SB3 clips
         bound = fe.get_scenario(self.config["scenario"]).u_max / self.config["action_scale"]
-        return [DoubleToFloat(), ClipTransform(in_keys_inv=[(GROUP, "action")], low=-bound, high=bound)]
+        return [ClipTransform(in_keys_inv=[(GROUP, "action")], low=-bound, high=bound)]
 
     @staticmethod
     def env_name() -> str:
