@@ -67,7 +67,7 @@ def main() -> None:
     for name, r in rates.items():
         print(f"| {name} | {np.median(r):,.0f} ({min(r):,.0f} – {max(r):,.0f}) |")
     a, b = (np.array(r) for r in rates.values())
-    print(f"\nratio, median of the per-repeat ratios: {np.median(a / b):.1f}x")
+    print(f"\nratio, median of the per-repeat ratios: {np.median(a / b):.1f}×")
 
 
 if __name__ == "__main__":
