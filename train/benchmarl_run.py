@@ -24,6 +24,8 @@ from pathlib import Path
 from formation_env._validate import integer
 from formation_env.errors import FormationEnvError, InvalidArgumentError
 
+from .files import write_atomic
+
 MISSING = "BenchMARL is not installed: `bash scripts/setup.sh benchmarl` (the benchmarl extra)"
 
 
@@ -75,19 +77,22 @@ def run(algorithms, scenarios, seeds, frames: int, frames_per_batch: int, envs: 
     integer("frames_per_batch", frames_per_batch, low=1)
     integer("envs", envs, low=1)
     integer("evaluation_interval", evaluation_interval, low=0)
+    for seed in seeds:
+        integer("seed", seed, low=0)
     ids = fe.list_scenarios() if list(scenarios) == ["all"] else [fe.get_scenario(s).id for s in scenarios]
-    tasks = {sid: formation_task(sid) for sid in ids}        # every objective checked before anything trains
+    # the unit and the price resolved, and the objective checked, on each seed's training copies
+    # (as train.run does), every one before anything trains
+    tasks = {(sid, seed): formation_task(sid, seed=int(seed)) for sid in ids for seed in seeds}
     folders = []
     for name in algorithms:
-        for sid, task in tasks.items():
-            for seed in seeds:
-                folder = Path(out) / f"{name}-{sid}-seed{seed}"
-                folder.mkdir(parents=True, exist_ok=True)
-                (folder / "objective.json").write_text(json.dumps(task.settings.check.as_dict(), indent=1) + "\n")
-                Experiment(task=task, algorithm_config=algorithm_config(name), model_config=MlpConfig.get_from_yaml(),
-                           critic_model_config=MlpConfig.get_from_yaml(), seed=int(seed),
-                           config=experiment_config(frames, frames_per_batch, envs, evaluation_interval, folder)).run()
-                folders.append(folder)
+        for (sid, seed), task in tasks.items():
+            folder = Path(out) / f"{name}-{sid}-seed{seed}"
+            folder.mkdir(parents=True, exist_ok=True)
+            write_atomic(folder / "objective.json", json.dumps(task.settings.check.as_dict(), indent=1) + "\n")
+            Experiment(task=task, algorithm_config=algorithm_config(name), model_config=MlpConfig.get_from_yaml(),
+                       critic_model_config=MlpConfig.get_from_yaml(), seed=int(seed),
+                       config=experiment_config(frames, frames_per_batch, envs, evaluation_interval, folder)).run()
+            folders.append(folder)
     return folders
 
 
