@@ -5,7 +5,8 @@
 Runs the default controller on every thesis scenario whose reference avoids with every vehicle
 (unperturbed, as the README's thesis runs), once per value of ``NSBParams.vehicle_weight``, the
 penalty weight of the constraint between two vehicles (default 100; obstacles weigh 1e4), and
-writes ``<out>/pair_weight.md``: re-activations within 1 s, the largest command step, the closest
+with the soft weight and a larger distance asked between centres (``vehicle_safety_distance``,
+default 0.5 m), and writes ``<out>/pair_weight.md``: re-activations within 1 s, the largest command step, the closest
 centres of two vehicles and contacts, summed or taken over the scenarios.
 """
 
@@ -19,14 +20,16 @@ import formation_env as fe
 from formation_env.scenarios.thesis import THESIS_SCENARIOS
 from formation_env.suite.evaluate import write_atomic
 
-WEIGHTS = (3.0, 5.0, 7.0, 10.0, 30.0, 100.0)
+#: (vehicle_weight, vehicle_safety_distance [m])
+CASES = tuple((w, 0.5) for w in (3.0, 5.0, 7.0, 10.0, 30.0, 100.0)) + ((3.0, 0.65), (3.0, 0.7))
 DEFAULT = fe.NASH_NSB_PRESETS["nash-nsb-all"]
 
 
-def row(weight: float) -> dict:
-    params = dataclasses.replace(DEFAULT, nsb=dataclasses.replace(DEFAULT.nsb, vehicle_weight=weight))
-    out = dict(weight=weight, reactivations=0, runs_with=0, jump=0.0, centres=float("inf"), contacts=0,
-               recovered=0, runs=0)
+def row(weight: float, distance: float) -> dict:
+    params = dataclasses.replace(DEFAULT, vehicle_safety_distance=distance,
+                                 nsb=dataclasses.replace(DEFAULT.nsb, vehicle_weight=weight))
+    out = dict(weight=weight, distance=distance, reactivations=0, runs_with=0, jump=0.0, centres=float("inf"),
+               contacts=0, recovered=0, runs=0)
     for sid in THESIS_SCENARIOS:
         sc = fe.get_scenario(sid)
         if sc.reference_policy != "nash-nsb-all":
@@ -46,19 +49,21 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("docs/results/pair_weight"))
     args = ap.parse_args(argv)
-    rows = [row(w) for w in WEIGHTS]
+    rows = [row(w, d) for w, d in CASES]
     lines = [
         f"The default controller on the {rows[0]['runs']} thesis scenarios whose reference avoids with every "
         "vehicle, unperturbed, with the vehicle pairs' penalty weight `NSBParams.vehicle_weight` varied "
-        "(default 100); made with `.venv/bin/python scripts/pair_weight.py`.",
+        "(default 100) and the distance asked between centres `vehicle_safety_distance` (default 0.5 m); "
+        "made with `.venv/bin/python scripts/pair_weight.py`.",
         "",
-        "| vehicle_weight | re-activations within 1 s (all runs) | runs with one | max jump [m/s²] | "
-        "closest centres of two vehicles [m] | contacts | recovered (final < 5 cm) |",
-        "|---:|---:|---:|---:|---:|---:|---:|",
+        "| vehicle_weight | distance asked [m] | re-activations within 1 s (all runs) | runs with one | "
+        "max jump [m/s²] | closest centres of two vehicles [m] | contacts | recovered (final < 5 cm) |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
-        lines.append(f"| {r['weight']:g} | {r['reactivations']} | {r['runs_with']} of {r['runs']} | {r['jump']:.2f} | "
-                     f"{r['centres']:.3f} | {r['contacts']} | {r['recovered']} of {r['runs']} |")
+        lines.append(f"| {r['weight']:g} | {r['distance']:g} | {r['reactivations']} | "
+                     f"{r['runs_with']} of {r['runs']} | {r['jump']:.2f} | {r['centres']:.3f} | {r['contacts']} | "
+                     f"{r['recovered']} of {r['runs']} |")
     text = "\n".join(lines) + "\n"
     args.out.mkdir(parents=True, exist_ok=True)
     write_atomic(args.out / "pair_weight.md", text)
