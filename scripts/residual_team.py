@@ -120,11 +120,10 @@ def report(runs_dir: Path, n_episodes: int) -> str:
 
 
 def _wall_minutes(folder: Path) -> str:
-    import csv
+    from train.curves import read_run
 
-    with (folder / "eval.csv").open() as fh:
-        rows = list(csv.DictReader(fh))
-    return f"{float(rows[-1]['wall_seconds']) / 60:.1f}" if rows and "wall_seconds" in rows[0] else "–"
+    wall = read_run(folder)["wall_seconds"]
+    return f"{wall[-1] / 60:.1f}" if wall is not None and wall.size else "–"
 
 
 def main() -> int:
@@ -133,8 +132,10 @@ def main() -> int:
     ap.add_argument("--eval-seeds", type=int, default=20, help="held-out episodes")
     ap.add_argument("--out", default="docs/rl/residual.md")
     args = ap.parse_args()
+    from train.files import write_atomic
+
     body = report(Path(args.runs), args.eval_seeds)
-    Path(args.out).write_text(body)
+    write_atomic(Path(args.out), body)
     print(body)
     return 0
 
