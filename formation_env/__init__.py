@@ -52,7 +52,7 @@ from .errors import (
 )
 from .scenarios import get_scenario, list_scenarios, register
 from .sim.formation import Formation, grid, line, triangle, wedge
-from .sim.metrics import compute_metrics
+from .sim.metrics import compute_metrics, contact_free
 from .sim.obstacles import Obstacle
 from .sim.reference import Circle, StraightLine, Waypoints
 from .sim.scenario import RandomObstacles, Scenario
@@ -68,7 +68,7 @@ __all__ = [
     "NashNSBParams", "NoEquilibriumError", "ObservationLayout", "Obstacle", "Policy", "PolicyMismatchError",
     "PolicyStep", "RandomObstacles", "Scenario", "ShapeError", "SimulationResult", "StateLayout",
     "StraightLine", "UnknownPolicyError", "UnknownScenarioError", "UnstableSamplingError", "Waypoints",
-    "Perturbation", "compute_metrics", "describe_policy", "env", "episode", "episodes", "get_scenario", "grid", "line",
-    "list_policies", "list_scenarios",
+    "Perturbation", "compute_metrics", "contact_free", "describe_policy", "env", "episode", "episodes", "get_scenario",
+    "grid", "line", "list_policies", "list_scenarios",
     "make_policy", "parallel_env", "register", "register_policy", "simulate", "simulate_batch", "triangle", "wedge",
 ]

@@ -71,7 +71,7 @@ def table(rows: list[dict]) -> str:
             continue
         diff, diff_half = ci95([r["cost_total"] - default[r["scenario"], r["seed"]] for r in g
                                 if (r["scenario"], r["seed"]) in default])
-        free = np.mean([r["obstacle_collisions"] == 0 and r["vehicle_collisions"] == 0 for r in g])
+        free = np.mean([fe.contact_free(r) for r in g])
         cost, half = ci95([r["cost_total"] for r in g])
         jumps = [r["max_command_jump"] for r in g]
         touching = np.mean([r["vehicles_in_contact"] for r in g])

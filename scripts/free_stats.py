@@ -41,7 +41,7 @@ PLAYERS: dict = {}   # policy name -> mean J_i per player over its episodes (the
 def _episodes(policies, seeds, name: str | None = None) -> tuple[np.ndarray, np.ndarray]:
     res = fe.simulate_batch(SCENARIO, policies, seeds)
     costs = np.array([r.player_costs.sum() for r in res])
-    free = np.array([r.metrics["obstacle_collisions"] == 0 and r.metrics["vehicle_collisions"] == 0 for r in res])
+    free = np.array([fe.contact_free(r.metrics) for r in res])
     if name is not None:
         PLAYERS.setdefault(name, []).append(np.mean([r.player_costs for r in res], axis=0))
     return costs, free

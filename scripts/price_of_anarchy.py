@@ -46,10 +46,6 @@ def _pairs(rows: list[dict]) -> dict:
     return out
 
 
-def _free(r: dict) -> bool:
-    return r["obstacle_collisions"] == 0 and r["vehicle_collisions"] == 0
-
-
 def table(rows: list[dict]) -> tuple[str, dict]:
     """The Markdown table and each scenario's per-seed ratios."""
     out = ["| scenario | reference law | episodes | Σ J_i Nash (mean) | Σ J_i cooperative (mean) | "
@@ -63,8 +59,8 @@ def table(rows: list[dict]) -> tuple[str, dict]:
         ratios[sc] = r
         out.append(f"| {sc} | `{fe.get_scenario(sc).reference_policy}` | {len(pairs)} | {nash.mean():.4g} | "
                    f"{coop.mean():.4g} | {nash.mean() / coop.mean():.3f} | {np.median(r):.3f} "
-                   f"({r.min():.3f} – {r.max():.3f}) | {np.mean([_free(a) for a, _ in pairs]):.0%} / "
-                   f"{np.mean([_free(b) for _, b in pairs]):.0%} |")
+                   f"({r.min():.3f} – {r.max():.3f}) | {np.mean([fe.contact_free(a) for a, _ in pairs]):.0%} / "
+                   f"{np.mean([fe.contact_free(b) for _, b in pairs]):.0%} |")
     every = np.concatenate(list(ratios.values()))
     out.append(f"| **every (scenario, seed)** | | {every.size} | | | | {np.median(every):.3f} "
                f"({every.min():.3f} – {every.max():.3f}) | |")

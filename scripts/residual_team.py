@@ -27,16 +27,12 @@ FIRST_SEED = 20_000
 FLOORS = ("zero", "nash")
 
 
-def _contact_free(r) -> bool:
-    return r.metrics["obstacle_collisions"] == 0 and r.metrics["vehicle_collisions"] == 0
-
-
 def score(scenario, make, seeds) -> dict:
     """Per-episode team cost Σ J_i, per-player J_i and contact-freedom of the policies ``make()`` builds."""
     rows = fe.simulate_batch(scenario, [make() for _ in seeds], seeds)
     return {"total": np.array([r.player_costs.sum() for r in rows]),
             "players": np.stack([r.player_costs for r in rows]),
-            "free": np.array([_contact_free(r) for r in rows])}
+            "free": np.array([fe.contact_free(r.metrics) for r in rows])}
 
 
 def _iqm_ratio(runs: np.ndarray, ref: np.ndarray):

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from formation_env.sim.metrics import contact_free
 from formation_env.suite.evaluate import _matrix, ci95, read_rows
 
 SAME_TASK = ("Formation-StaticObstacleLeader-v0", "Formation-StaticObstacleLeaderTight-v0")
@@ -38,7 +39,7 @@ def overall(rows: list[dict], policies: list[str]) -> str:
            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for p in policies:
         g = [r for r in rows if r["policy"] == p]
-        free = np.mean([r["obstacle_collisions"] == 0 and r["vehicle_collisions"] == 0 for r in g])
+        free = np.mean([contact_free(r) for r in g])
         jumps = [r["max_command_jump"] for r in g]
         out.append(f"| {p} | {len(g)} | {100 * free:.0f}% | {_fmt(*ci95([r['obstacle_collisions'] for r in g]))} | "
                    f"{_fmt(*ci95([r['vehicle_collisions'] for r in g]))} | "
@@ -59,8 +60,7 @@ def paired(rows: list[dict], policies: list[str]) -> str:
             continue
         pairs = [(by[(REFERENCE, *k)], by[(p, *k)]) for k in keys if (p, *k) in by]
         diff = [b["cost_total"] - a["cost_total"] for a, b in pairs]
-        clean = lambda r: r["obstacle_collisions"] + r["vehicle_collisions"] == 0  # noqa: E731
-        free = [(clean(a), clean(b)) for a, b in pairs]
+        free = [(contact_free(a), contact_free(b)) for a, b in pairs]
         out.append(f"| {p} | {len(pairs)} | {_fmt(*ci95(diff))} | {sum(x and y for x, y in free)} | "
                    f"{sum(x and not y for x, y in free)} | {sum(y and not x for x, y in free)} |")
     return "\n".join(out)

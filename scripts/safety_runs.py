@@ -118,7 +118,7 @@ def table(rows: list[dict], scenarios: list[str], policies=POLICIES) -> str:
             if not g:
                 continue
             n = len(g)
-            free = _share(g, lambda r: r["obstacle_collisions"] == 0 and r["vehicle_collisions"] == 0)
+            free = _share(g, fe.contact_free)
             hit_obs = _share(g, lambda r: r["obstacle_collisions"] > 0)
             hit_veh = _share(g, lambda r: r["vehicle_collisions"] > 0)
             recovered = _share(g, lambda r: r["formation_error_final"] < 0.05)

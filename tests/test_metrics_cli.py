@@ -40,6 +40,17 @@ def test_metrics_on_a_constructed_trajectory():
     # u jumps by |(1, 0)| at t = 1 (the step from u_0 to u_1): the first second is left out, so
     # counted only from t = 1 on
     assert m["max_command_jump"] == pytest.approx(1.0) and m["reactivations"] == 0
+    # one obstacle contact: not contact-free; the same metrics with no contact are
+    assert not fe.contact_free(m)
+    assert fe.contact_free({**m, "obstacle_collisions": 0})
+    assert not fe.contact_free({**m, "obstacle_collisions": 0, "vehicle_collisions": 2})
+
+
+def test_contact_free_refuses_what_is_not_an_episode_s_metrics():
+    with pytest.raises(fe.InvalidArgumentError, match=r"\['vehicle_collisions'\]"):
+        fe.contact_free({"obstacle_collisions": 0})
+    with pytest.raises(fe.ArgumentTypeError, match="a mapping.*list"):
+        fe.contact_free([0, 0])
 
 
 def test_command_jumps_and_reactivations_by_hand():

@@ -19,6 +19,8 @@ Definitions (vehicles are discs of radius ``rv``; obstacles count only while pre
   next, ``max |u_i,k - u_i,k-1|`` [m/s^2] over the steps after the first ``JUMP_SKIP`` (1 s,
   the start's own transient) — what behaviour cloning, residual RL and smoothness
   comparisons are poisoned by.
+* an episode is **contact-free** (:func:`contact_free`) when both contact counts are zero: the
+  share every table reports.
 * ``reactivations``: how often a safety task takes charge again within
   ``REACTIVATION_WINDOW`` (1 s) of releasing it (chattering at the activation boundary),
   counted per vehicle and task (``task_active``; a pair of vehicles is a task of each); for a
@@ -31,6 +33,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from ..errors import ArgumentTypeError, InvalidArgumentError
 
 RECOVERY_TOL = 0.05  # [m] RMS formation error counted as "recovered"
 NEAR = 1.0  # [m] clearance below which a vehicle is "at" an obstacle
@@ -112,6 +116,21 @@ def compute_metrics(*, t, p, u, p_ref_leader, formation, vehicle_radius, obs_p, 
     out["reactivations"] = reactivations(safety_active if task_active is None else task_active, t,
                                          REACTIVATION_WINDOW)
     return out
+
+
+def contact_free(metrics) -> bool:
+    """Whether an episode touched nothing: no vehicle–obstacle and no vehicle–vehicle contact.
+
+    ``metrics`` is what :func:`compute_metrics` returns, a suite row, or anything else that
+    maps ``obstacle_collisions`` and ``vehicle_collisions`` to counts.
+    """
+    if not hasattr(metrics, "keys"):
+        raise ArgumentTypeError(f"contact_free needs an episode's metrics (a mapping), got {type(metrics).__name__}")
+    missing = [k for k in ("obstacle_collisions", "vehicle_collisions") if k not in metrics]
+    if missing:
+        raise InvalidArgumentError(f"contact_free needs the metrics {missing}, which these lack (they hold "
+                                   f"{sorted(metrics.keys())})")
+    return bool(metrics["obstacle_collisions"] == 0 and metrics["vehicle_collisions"] == 0)
 
 
 def command_jump(u: np.ndarray, t: np.ndarray, skip: float = JUMP_SKIP) -> float:

@@ -47,6 +47,7 @@ from ..control.registry import describe_policy, make_policy, parse_policy_spec
 from ..errors import InvalidArgumentError
 from ..progress import Progress
 from ..scenarios import get_scenario
+from ..sim.metrics import contact_free
 from ..sim.scenario import full_repr
 from .engines import LocalEngine, make_tasks, single_threaded
 from .episode import Perturbation, policy_settings, run_episode, run_episodes, timing
@@ -368,12 +369,8 @@ SUMMARY_COLUMNS: tuple[tuple[str, Callable], ...] = (
 )
 
 
-def _contact_free(row: dict) -> bool:
-    return row["obstacle_collisions"] == 0 and row["vehicle_collisions"] == 0
-
-
 def _free_share(group: list) -> str:
-    return f"{100 * np.mean([_contact_free(r) for r in group]):.0f}%"
+    return f"{100 * np.mean([contact_free(r) for r in group]):.0f}%"
 
 
 def _table(groups: dict, first: str) -> list[str]:
@@ -438,7 +435,7 @@ def summary_points(rows: Sequence[dict]) -> dict:
         fx, dfx = ci95([r["formation_error_rms"] for r in g])
         cl = [r["min_obstacle_clearance"] for r in g if math.isfinite(r["min_obstacle_clearance"])]
         cy, dcy = ci95(cl) if cl else (math.nan, math.nan)
-        share = 1.0 - float(np.mean([_contact_free(r) for r in g]))
+        share = 1.0 - float(np.mean([contact_free(r) for r in g]))
         pts[p] = (fx, 0.0 if math.isnan(dfx) else dfx, cy, 0.0 if math.isnan(dcy) else dcy, share)
     return pts
 
