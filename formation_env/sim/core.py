@@ -101,6 +101,8 @@ class BatchCore:
                                            f"got {len(scenarios)}")
             for sc in scenarios:
                 self.check_row_scenario(sc)
+        start = self.scenario.desired(0.0)[:2]           # every row's slots at t = 0 (rows share the reference)
+        stacked_for = arr = None
         for n, row in enumerate(rows):
             if rngs is not None:
                 self.rngs[row] = rngs[n]
@@ -111,8 +113,9 @@ class BatchCore:
             rng = self.rngs[row]
             base = self.scenario if scenarios is None else scenarios[n]
             sc = self.realized[row] = base.realize(rng)
-            self.p[row], self.v[row] = sc.initial_state(rng)
-            arr = obstacle_arrays.stack(sc.obstacles, self.m)
+            self.p[row], self.v[row] = sc.initial_state(rng, slots=start)
+            if sc is not stacked_for:                     # rows of a scenario without random parts share one
+                arr, stacked_for = obstacle_arrays.stack(sc.obstacles, self.m), sc
             self.obs_center[row], self.obs_velocity[row] = arr["center"], arr["velocity"]
             self.obs_radius[row], self.obs_appear[row] = arr["radius"], arr["appear"]
             self.steps[row] = 0

@@ -278,14 +278,16 @@ class Scenario:
                                            clear_of=(self.desired(0.0)[0], self.start_room()))
         return dataclasses.replace(self, obstacles=drawn, random_obstacles=None)
 
-    def initial_state(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def initial_state(self, rng: np.random.Generator, slots=None) -> tuple[np.ndarray, np.ndarray]:
         """Initial positions and velocities (N, m): slots at t = 0 plus ``init_noise``.
 
         The noise is drawn again (up to 1000 times) until no two vehicles, and no vehicle and
         obstacle present at t = 0, start closer than ``INITIAL_GAP`` (surface to surface): an
         episode never starts in a collision (without noise, construction refuses such a start).
+        ``slots`` is ``desired(0.0)``'s first two arrays when the caller has them (the batched
+        core computes them once for all its rows; they are read, never written).
         """
-        p0, v, _ = self.desired(0.0)
+        p0, v = self.desired(0.0)[:2] if slots is None else (slots[0].copy(), slots[1].copy())
         if self.init_noise <= 0:
             return p0, v
         n, r = p0.shape[0], self.vehicle_radius
