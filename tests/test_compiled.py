@@ -327,15 +327,16 @@ def test_the_smooth_layers_screen_passes_only_rows_the_full_layer_leaves_alone(c
         obs_p, obs_v = rng.uniform(-1, 1, (K, m)) * rng.choice([8.0, 30.0]), rng.normal(size=(K, m)) * 0.3
         present, d = rng.random(K) < 0.8, rng.uniform(0.5, 2.0, K)
         side_prev = rng.choice([-1.0, 0.0, 1.0], (N, K + N))
+        slots = p + rng.normal(size=(N, m)) * rng.choice([1e-3, 0.3])   # near (the slot test decides) or not
         settings = (k_p, k_d, thesis, 0.5, 1e4, 100.0, True, gap, True, vdist, I, J, ENCLOSING_PULL, NEWTON_STEPS)
         out, active, side = full(p, v, u, obs_p, obs_v, present, d, side_prev, *settings)
         untouched = np.array_equal(out, u) and not active.any() and not side.any()
-        if screen(p, v, u, obs_p, obs_v, present, d, k_p, k_d, True, gap, vdist):
+        if screen(p, v, u, slots, obs_p, obs_v, present, d, k_p, k_d, True, gap, vdist):
             assert untouched
             passed += 1
         changed += not untouched
         got = np.empty((N, m)), np.empty((N, K + N), np.bool_), side_prev.copy()
-        command(p, v, u, obs_p, obs_v, present, d, side_prev, *settings, *got)
+        command(p, v, u, slots, obs_p, obs_v, present, d, side_prev, *settings, *got)
         for a, b in zip(got, (out, active, side), strict=True):
             np.testing.assert_array_equal(a, b)
     assert passed >= 60 and changed >= 60, (passed, changed)
@@ -375,6 +376,45 @@ def test_the_pair_screen_decides_as_the_per_pair_test(compiled):
         assert bool(points(p[:-1], v[:-1], u[:-1], c_p[None], c_v[None], 0, d, k_p, k_d)) == each, trial
         seen[each] += 1
     assert min(seen.values()) >= 200, seen
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["jit", "python"])
+def test_the_slot_test_passes_only_teams_the_per_pair_test_passes(compiled):
+    """``_pairs_clear_by_slots`` (O(N), from each vehicle's distance to its slot) is sufficient for
+    the per-pair test: whenever it passes, ``_no_pair_binds`` and ``_cannot_bind`` of every pair
+    pass, also for teams scaled to just inside its threshold (the two largest ``a_i`` summing to
+    ``k_p (D - d)`` less 1e-5 of it); it passes most teams sitting in their slots; and a NaN fails it."""
+    from formation_env.compiled import smooth_nsb as kern
+
+    plain = (lambda f: f) if compiled else (lambda f: getattr(f, "py_func", f))
+    slot_test, pairs, one = plain(kern._pairs_clear_by_slots), plain(kern._no_pair_binds), plain(kern._cannot_bind)
+    rng = np.random.default_rng(11)
+    k_p, k_d, d = 4.0, 4.0, 0.5
+    passed = near = 0
+    for trial in range(600):
+        N, m = int(rng.integers(2, 11)), int(rng.integers(1, 4))
+        slots = rng.permutation(N)[:, None] * rng.uniform(0.8, 2.0) + np.zeros((N, m))   # a line of slots
+        slots += rng.uniform(-30, 30, m)                                               # anywhere
+        e, dv, u = (rng.normal(size=(N, m)) for _ in range(3))
+        D = np.sqrt(min(((slots[i] - slots[j]) ** 2).sum() for i in range(N) for j in range(i + 1, N)))
+        a = k_p * np.abs(e).sum(1) + k_d * np.abs(dv - dv[0]).sum(1) + np.abs(u).sum(1)
+        top = np.sort(a)[-2:].sum()
+        scale = k_p * (D - d) / top * (1 - 1e-5 if trial % 3 == 0 else rng.uniform(0.05, 3.0))
+        near += trial % 3 == 0
+        p, v, u = slots + scale * e, 1.0 + scale * dv, scale * u
+        got = bool(slot_test(p, v, u, slots, d, k_p, k_d))
+        if got:
+            passed += 1
+            assert pairs(p, v, u, d, k_p, k_d), trial
+            assert all(one(p, v, i, p, v, j, d, float(np.abs(u[i] - u[j]).sum()), k_p, k_d)
+                       for i in range(N) for j in range(i + 1, N)), trial
+        if trial % 3 == 0:
+            assert got, trial                          # just inside the threshold, beyond the margin
+    assert passed >= 250 and near == 200, (passed, near)
+    p = slots.copy()
+    p[0, 0] = np.nan
+    assert not slot_test(p, v, u, slots, d, k_p, k_d)
+    assert not slot_test(slots, v, np.full_like(u, np.inf), slots, d, k_p, k_d)
 
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["jit", "python"])

@@ -25,33 +25,40 @@ from .smooth_nsb import smooth_command
 
 
 @jit(inline=True)
-def _error_product(p, v, pd, vd, dp, dv, shaped, gain, out):
+def _error_product(p, v, pd, vd, dp, dv, shaped, gain_t, acc, out):
     """``out = K e`` per axis (N, m), ``e`` the errors to the slots (less the shaped offset).
 
     The sum over j runs in the stacked product's order (j = 0, 1, ..., 2N - 1: vehicle j's
-    position error, then its velocity error) for every (i, c), whatever the loop nest.
+    position error, then its velocity error) for every (i, c), whatever the loop nest. The gain
+    comes transposed, ``gain_t`` (2N, N), and the sums build in ``acc`` (m, N): the innermost
+    loop, over i, then reads and writes contiguous memory, which the compiler vectorises (the
+    same operations in the same order for each (i, c): the same bits).
     """
     N, m = p.shape
-    out[:, :] = 0.0
+    acc[:, :] = 0.0
     for j in range(N):
         for c in range(m):
             ep = (p[j, c] - pd[j, c]) - dp[c] if shaped else p[j, c] - pd[j, c]
             ev = (v[j, c] - vd[j, c]) - dv[c] if shaped else v[j, c] - vd[j, c]
             for i in range(N):
-                out[i, c] += gain[i, 2 * j] * ep
-                out[i, c] += gain[i, 2 * j + 1] * ev
+                acc[c, i] += gain_t[2 * j, i] * ep
+                acc[c, i] += gain_t[2 * j + 1, i] * ev
+    for i in range(N):
+        for c in range(m):
+            out[i, c] = acc[c, i]
 
 
 @jit(inline=True)
-def policy_row(p, v, pd, vd, a_ref, obs_p, obs_v, present, d, side, dp, dv, gain, fs, ints, I, J,
-               u, u_nash, act, sat, tasks, side_new, da):
+def policy_row(p, v, pd, vd, a_ref, obs_p, obs_v, present, d, side, dp, dv, gain_t, fs, ints, I, J,
+               u, u_nash, act, sat, tasks, side_new, da, acc):
     """One row's command: fills ``u``, ``u_nash`` (N, m), ``act``, ``sat`` (N,), ``tasks`` (N, T),
     the new kept sides ``side_new`` and, in leader mode, the shaped reference's acceleration
     offset ``da`` (m,) (zero otherwise).
 
     ``side`` is the kept sides handed on from the last step ((N, K + V); (1, K) in leader
     mode, the reference's); ``side_new`` has its shape and may be ``side`` itself (it is read
-    first). ``dp``, ``dv`` (m,) are the shaped reference's offset now (leader mode).
+    first). ``dp``, ``dv`` (m,) are the shaped reference's offset now (leader mode). ``gain_t``
+    is the Nash gain transposed (2N, N); ``acc`` (m, N) is scratch.
     """
     N, m = p.shape
     mode, leader, broadcast, saturate = ints[0], ints[1], ints[2], ints[3]
@@ -80,23 +87,23 @@ def policy_row(p, v, pd, vd, a_ref, obs_p, obs_v, present, d, side, dp, dv, gain
             v_r[0, c] = vd[leader, c] + dv[c]
         a_r = np.empty((1, m))
         act_r = np.empty((1, side.shape[1]), np.bool_)
-        smooth_command(p_r, v_r, a_nom, obs_p, obs_v, present, d, side, k_p, k_d, thesis, min_slide, w_obs, w_veh,
+        smooth_command(p_r, v_r, a_nom, p_r, obs_p, obs_v, present, d, side, k_p, k_d, thesis, min_slide, w_obs, w_veh,
                        enclose, gap, team_sides, -1.0, I[:0], J[:0], pull, newton, a_r, act_r, side_new)
         for c in range(m):
             da[c] = a_r[0, c] - a_ref[c]
         tasks[leader] = act_r[0]
         act[leader] = act_r[0].any()
-        _error_product(p, v, pd, vd, dp, dv, True, gain, u_nash)
+        _error_product(p, v, pd, vd, dp, dv, True, gain_t, acc, u_nash)
         for i in range(N):                                 # u_nash = ff - K e
             for c in range(m):
                 u_nash[i, c] = (a_r[0, c] if (broadcast or i == leader) else a_ref[c]) - u_nash[i, c]
     else:
-        _error_product(p, v, pd, vd, dp, dv, False, gain, u_nash)
+        _error_product(p, v, pd, vd, dp, dv, False, gain_t, acc, u_nash)
         for i in range(N):
             for c in range(m):
                 u_nash[i, c] = a_ref[c] - u_nash[i, c]
     if mode == 2:                                          # every vehicle through the smooth layer
-        smooth_command(p, v, u_nash, obs_p, obs_v, present, d, side, k_p, k_d, thesis, min_slide, w_obs, w_veh,
+        smooth_command(p, v, u_nash, pd, obs_p, obs_v, present, d, side, k_p, k_d, thesis, min_slide, w_obs, w_veh,
                        enclose, gap, team_sides, vdist, I, J, pull, newton, u, tasks, side_new)
         for i in range(N):
             act[i] = False
@@ -133,6 +140,7 @@ def policy_rows(state, n, m, k, d, side_in, dp, dv, gain, fs, ints, I, J, u, u_n
     d_b, dp_b, dv_b, da_b = np.empty(k), np.empty(m), np.empty(m), np.empty(m)
     u_b, nash_b = np.empty((n, m)), np.empty((n, m))
     act_b, sat_b = np.empty(n, np.bool_), np.empty(n, np.bool_)
+    gain_t, acc = np.ascontiguousarray(gain.T), np.empty((m, n))
     for b in range(state.shape[0]):
         for i in range(n):
             for c in range(m):
@@ -150,8 +158,8 @@ def policy_rows(state, n, m, k, d, side_in, dp, dv, gain, fs, ints, I, J, u, u_n
                 obs_v[j, c] = state[b, ob0 + w * j + m + c]
             present[j] = state[b, ob0 + w * j + 2 * m + 1] > 0.5
             d_b[j] = d[b, j]
-        policy_row(p, v, pd, vd, a_ref, obs_p, obs_v, present, d_b, side_in[b], dp_b, dv_b, gain, fs, ints, I, J,
-                   u_b, nash_b, act_b, sat_b, tasks[b], side_out[b], da_b)
+        policy_row(p, v, pd, vd, a_ref, obs_p, obs_v, present, d_b, side_in[b], dp_b, dv_b, gain_t, fs, ints, I, J,
+                   u_b, nash_b, act_b, sat_b, tasks[b], side_out[b], da_b, acc)
         for i in range(n):
             act[b, i] = act_b[i]
             sat[b, i] = sat_b[i]

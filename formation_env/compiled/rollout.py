@@ -63,6 +63,7 @@ def _episodes(p0, v0, p_tab, v_tab, a_tab, obs_p, obs_v, present, d, gain, t, dt
     deg = incident.shape[1] - 1
     q = lam.shape[0] - 2
     half = 0.5 * dt * dt
+    gain_t, acc = np.ascontiguousarray(gain.T), np.empty((m, N))
     for b in range(B):
         p = p0[b].copy()
         v = v0[b].copy()
@@ -82,8 +83,8 @@ def _episodes(p0, v0, p_tab, v_tab, a_tab, obs_p, obs_v, present, d, gain, t, dt
                 h = t[k] - t[k - 1]
                 for c in range(m):
                     dp[c], dv[c] = dp[c] + h * dv[c] + (0.5 * h * h) * da[c], dv[c] + h * da[c]
-            policy_row(p, v, pd, vd, a_tab[k], obs_p[b, k], obs_v[b], present[b, k], d[b], side, dp, dv, gain, fs,
-                       ints, I, J, u, un_h[k, b], act_h[k, b], sat_h[k, b], task_h[k, b], side, da)
+            policy_row(p, v, pd, vd, a_tab[k], obs_p[b, k], obs_v[b], present[b, k], d[b], side, dp, dv, gain_t, fs,
+                       ints, I, J, u, un_h[k, b], act_h[k, b], sat_h[k, b], task_h[k, b], side, da, acc)
             if mode >= 2:
                 side_h[k, b] = side
             offset_h[k, b, 0] = dp

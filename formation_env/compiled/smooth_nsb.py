@@ -464,7 +464,7 @@ def _beyond_reach(s2, v2, reach, d, k_p):
 
 
 @jit(inline=True)
-def _nothing_binds(p, v, u_nom, obs_p, obs_v, present, d, k_p, k_d, enclose, cluster_gap, vehicle_distance):
+def _nothing_binds(p, v, u_nom, slots, obs_p, obs_v, present, d, k_p, k_d, enclose, cluster_gap, vehicle_distance):
     """A sufficient test that :func:`smooth_command` returns ``u_nom`` unchanged, no task in charge
     and no side kept: no clusters, and every task far enough that it can neither push nor bind.
 
@@ -486,7 +486,8 @@ def _nothing_binds(p, v, u_nom, obs_p, obs_v, present, d, k_p, k_d, enclose, clu
     for k in range(K):
         if present[k] and not _no_vehicle_binds(p, v, u_nom, obs_p, obs_v, k, d[k], k_p, k_d):
             return False
-    return vehicle_distance < 0 or _no_pair_binds(p, v, u_nom, vehicle_distance, k_p, k_d)
+    return (vehicle_distance < 0 or _pairs_clear_by_slots(p, v, u_nom, slots, vehicle_distance, k_p, k_d)
+            or _no_pair_binds(p, v, u_nom, vehicle_distance, k_p, k_d))
 
 
 @jit(inline=True)
@@ -510,6 +511,58 @@ def _no_vehicle_binds(p, v, u_nom, c_p, c_v, j, d, k_p, k_d):
                 u1 = u1 + abs(u_nom[i, c])
         ok &= _beyond_reach(s2, v2, k_d * qd1 + u1, d, k_p)
     return ok
+
+
+@jit(inline=True)
+def _pairs_clear_by_slots(p, v, u_nom, slots, d, k_p, k_d):
+    """A cheaper sufficient test than :func:`_no_pair_binds`, in O(N): every vehicle so near its
+    slot, so slow against vehicle 0 and with so small a command that no pair can bind.
+
+    With ``D`` the least distance between two slots, ``E_i = |p_i - slot_i|_1`` and
+    ``s_i = |v_i - v_0|_1``: ``|p_i - p_j| >= D - E_i - E_j`` and the pair's reach is at most
+    ``r_i + r_j`` (``r_i = k_d s_i + |u_i|_1``), so with ``a_i = k_p E_i + r_i`` and ``A`` the sum of
+    the two largest, ``k_p (D - d) > A`` (with a margin 1000 times :func:`_cannot_bind`'s, which
+    the per-pair margin's growth with the distance cannot outrun) gives every pair's test. A
+    team holding its shape passes it; False decides nothing (the per-pair test runs).
+    """
+    N, m = p.shape
+    if N < 2:
+        return True
+    d2 = math.inf
+    for i in range(N):
+        for j in range(i + 1, N):
+            q2 = 0.0
+            for c in range(m):
+                q = slots[i, c] - slots[j, c]
+                q2 += q * q
+            d2 = min(d2, q2)
+    first = 0.0                                   # the two largest a_i
+    second = 0.0
+    s_max = 0.0
+    for i in range(N):
+        e1 = 0.0
+        s1 = 0.0
+        u1 = 0.0
+        for c in range(m):
+            e1 += abs(p[i, c] - slots[i, c])
+            s1 += abs(v[i, c] - v[0, c])
+            u1 += abs(u_nom[i, c])
+        a = k_p * e1 + k_d * s1 + u1
+        if not math.isfinite(a):
+            return False
+        if a > first:
+            second = first
+            first = a
+        elif a > second:
+            second = a
+        s_max = max(s_max, s1)
+    D = math.sqrt(d2)
+    A = first + second
+    low = D - A / k_p                             # least distance of any pair
+    if not low > d:
+        return False
+    margin = 1e-6 * (1.0 + k_p * (D + d) + A + 4.0 * s_max * s_max / low)
+    return k_p * (D - d) > A + margin
 
 
 @jit(inline=True)
@@ -541,7 +594,7 @@ def _no_pair_binds(p, v, u_nom, d, k_p, k_d):
 
 
 @jit(inline=True)
-def smooth_command(p, v, u_nom, obs_p, obs_v, present, d, side_prev, k_p, k_d, thesis, min_slide,
+def smooth_command(p, v, u_nom, slots, obs_p, obs_v, present, d, side_prev, k_p, k_d, thesis, min_slide,
                    obstacle_weight, vehicle_weight, enclose, cluster_gap, team_sides, vehicle_distance, I, J,
                    enclosing_pull, newton_steps, u_out, active_out, side_out):
     """One row's commands ``u_out`` (N, m), binding tasks ``active_out`` (N, K + V) and kept sides
@@ -551,7 +604,8 @@ def smooth_command(p, v, u_nom, obs_p, obs_v, present, d, side_prev, k_p, k_d, t
     and ``I``, ``J`` are the pairs ``i < j`` in ``np.triu_indices`` order. ``enclosing_pull`` and
     ``newton_steps`` are the array module's ``ENCLOSING_PULL`` and ``NEWTON_STEPS``.
     """
-    if _nothing_binds(p, v, u_nom, obs_p, obs_v, present, d, k_p, k_d, enclose, cluster_gap, vehicle_distance):
+    if _nothing_binds(p, v, u_nom, slots, obs_p, obs_v, present, d, k_p, k_d, enclose, cluster_gap,
+                      vehicle_distance):
         u_out[:, :] = u_nom
         active_out[:, :] = False
         side_out[:, :] = 0.0
