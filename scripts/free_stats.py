@@ -2,7 +2,8 @@
 
     .venv/bin/python scripts/free_stats.py [--eval-seeds 20] [--out docs/rl/free_seeds.md]
 
-Reads the runs of ``scripts/free_seeds.py`` (``docs/rl/runs/seeds/<config>_s<k>``), scores every
+Reads the runs of ``scripts/free_seeds.py`` (``docs/rl/runs/seeds/<config>_s<k>``) and the five
+seeds of the best Free sanity configuration (``docs/rl/runs/ppo_free_kl_s<k>``), scores every
 final model, the reference and the ``zero`` floor on the same held-out episodes of the training
 distribution (seeds 20,000 and up), and reports, per configuration:
 
@@ -30,8 +31,11 @@ import formation_env as fe
 RUNS = Path("docs/rl/runs/seeds")
 SCENARIO = "Formation-Free-v0"
 FIRST_SEED = 20_000
-NAMES = {"ppo_free": "IPPO (critic on the local observation)",
-         "ppo_free_mappo": "MAPPO (critic on the state in the team's frame)"}
+#: configuration -> (folder of its runs, name in the tables)
+NAMES = {"ppo_free": (RUNS, "IPPO (critic on the local observation)"),
+         "ppo_free_mappo": (RUNS, "MAPPO (critic on the state in the team's frame)"),
+         "ppo_free_kl": (Path("docs/rl/runs"),
+                         "IPPO, KL-stopped epochs (`ppo_free_kl.json`: n_steps 128, target_kl 0.01)")}
 FIGURE = Path("docs/img/rl_free_seeds.png")
 
 
@@ -66,6 +70,7 @@ def main() -> int:
     from rliable import metrics
 
     from train.curves import plot, read_run
+    from train.files import write_atomic
     from train.policies import TrainedPolicy
     from train.stats import REPS, stratified_interval
 
@@ -80,9 +85,9 @@ def main() -> int:
              f"| reference (`{sc.reference_policy}`) | – | – | 1 | 0 | {ref_free.mean():.0%} | {ref.mean():.4g} |",
              f"| `zero` (floor) | – | – | {metrics.aggregate_iqm(zero[None] / ref):.3g} | "
              f"{(zero - ref).mean():+.4g} | {zero_free.mean():.0%} | {zero.mean():.4g} |"]
-    costs, folders = {}, []
-    for config, name in NAMES.items():
-        runs = sorted(RUNS.glob(f"{config}_s*"), key=lambda p: int(p.name.rsplit("_s", 1)[1]))
+    costs, folders, paired = {}, [], []
+    for config, (folder, name) in NAMES.items():
+        runs = sorted(folder.glob(f"{config}_s*"), key=lambda p: int(p.name.rsplit("_s", 1)[1]))
         runs = [r for r in runs if (r / "meta.json").exists()]
         if not runs:
             continue
@@ -98,20 +103,21 @@ def main() -> int:
         table.append(f"| {name} | {len(runs)} | {steps:,} | {iqm[0]:.3g} [{iqm[1]:.3g}, {iqm[2]:.3g}] | "
                      f"{diff[0]:+.4g} [{diff[1]:+.4g}, {diff[2]:+.4g}] | {free.mean():.0%} | "
                      + ", ".join(f"{x:.4g}" for x in c.mean(axis=1)) + " |")
+        if config == "ppo_free_mappo" and "ppo_free" in costs:    # drawn before any later group's resamples
+            a, b = costs["ppo_free"], c
+            k = min(len(a), len(b))
+            d = stratified_interval(b[:k] - a[:k], np.mean)
+            paired = ["", f"MAPPO − IPPO, paired by training seed (0–{k - 1}) and episode: {d[0]:+.4g} "
+                      f"[{d[1]:+.4g}, {d[2]:+.4g}] in Σ J_i."]
     lines = [f"`{SCENARIO}`, {args.eval_seeds} held-out episodes ({FIRST_SEED}–{FIRST_SEED + args.eval_seeds - 1}) "
              "of the training distribution, every policy on the same episodes; intervals are 95 % "
              f"stratified-bootstrap intervals over (training seed, episode), {REPS} resamples, runs "
              "resampled within each episode (rliable; `scripts/free_stats.py`).", "", *table]
-    if len(costs) == 2:
-        a, b = costs["ppo_free"], costs["ppo_free_mappo"]
-        k = min(len(a), len(b))
-        d = stratified_interval(b[:k] - a[:k], np.mean)
-        lines += ["", f"MAPPO − IPPO, paired by training seed (0–{k - 1}) and episode: {d[0]:+.4g} "
-                  f"[{d[1]:+.4g}, {d[2]:+.4g}] in Σ J_i."]
+    lines += paired
     lines += ["", "Each player's mean J_i (learned policies: over their training seeds and the episodes):", "",
               *_player_table(sc.formation.leader)]
     text = "\n".join(lines) + "\n"
-    Path(args.out).write_text(text)
+    write_atomic(Path(args.out), text)
     if folders:
         plot([read_run(r) for r in folders], FIGURE)
     print(text)
