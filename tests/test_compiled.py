@@ -380,7 +380,7 @@ def test_the_pair_screen_decides_as_the_per_pair_test(compiled):
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["jit", "python"])
 def test_the_slot_test_passes_only_teams_the_per_pair_test_passes(compiled):
-    """``_pairs_clear_by_slots`` (O(N), from each vehicle's distance to its slot) is sufficient for
+    """``_pairs_clear_by_slots`` (from each vehicle's distance to its slot) is sufficient for
     the per-pair test: whenever it passes, ``_no_pair_binds`` and ``_cannot_bind`` of every pair
     pass, also for teams scaled to just inside its threshold (the two largest ``a_i`` summing to
     ``k_p (D - d)`` less 1e-5 of it); it passes most teams sitting in their slots; and a NaN fails it."""

@@ -515,8 +515,10 @@ def _no_vehicle_binds(p, v, u_nom, c_p, c_v, j, d, k_p, k_d):
 
 @jit(inline=True)
 def _pairs_clear_by_slots(p, v, u_nom, slots, d, k_p, k_d):
-    """A cheaper sufficient test than :func:`_no_pair_binds`, in O(N): every vehicle so near its
-    slot, so slow against vehicle 0 and with so small a command that no pair can bind.
+    """A cheaper sufficient test than :func:`_no_pair_binds`: every vehicle so near its slot, so
+    slow against vehicle 0 and with so small a command that no pair can bind. Its pass over the
+    pairs is the slots' squared distances only (no root, no division, no velocities or commands);
+    the rest is one pass over the vehicles.
 
     With ``D`` the least distance between two slots, ``E_i = |p_i - slot_i|_1`` and
     ``s_i = |v_i - v_0|_1``: ``|p_i - p_j| >= D - E_i - E_j`` and the pair's reach is at most
