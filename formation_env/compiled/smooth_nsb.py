@@ -16,7 +16,7 @@ import numpy as np
 from .jit import jit
 
 
-@jit
+@jit(inline=True)
 def task(q, qd, d, k_p, k_d, thesis, r_hat, b):
     """Unit directions ``r_hat`` (T, m) and least ``r^T q''`` ``b`` (T,) of offsets ``q``, rates ``qd``."""
     T, m = q.shape
@@ -230,7 +230,7 @@ def _cost(x, u, r_o, b_o, w_o, r_v, b_v, I, J, w_v, gap_o, gap_v):
     return 0.5 * (quad + pen_o + w_v * pen_v)
 
 
-@jit
+@jit(inline=True)
 def _cholesky_solve(H, g, n, y):
     """``y[:n] = H^-1 g[:n]`` for the symmetric positive definite top-left ``H[:n, :n]`` (overwritten)."""
     for j in range(n):
@@ -255,7 +255,7 @@ def _cholesky_solve(H, g, n, y):
         y[i] /= H[i, i]
 
 
-@jit
+@jit(inline=True)
 def _blocks(gap_o, w_o, gap_v, I, J, parent, involved, order, starts):
     """The Hessian's diagonal blocks: vehicles joined by binding pairs, each block's members ascending.
 
@@ -303,7 +303,7 @@ def _blocks(gap_o, w_o, gap_v, I, J, parent, involved, order, starts):
     return n_blocks
 
 
-@jit
+@jit(inline=True)
 def _block_solve(H, g, order, starts, n_blocks, m, rows, Hb, gb, yb, step):
     """``step = H^-1 g`` for the Hessian ``H`` (n, n) of :func:`solve`, one block at a time (H is kept).
 
@@ -364,12 +364,16 @@ def solve(u0, r_o, b_o, weight_o, r_v, b_v, I, J, w_v, newton_steps):
                 for t in range(T):
                     s += w_o[i, t] * gap_o[i, t] * r_o[i, t, c]
                 g[i * m + c] = (a[i, c] - u0[i, c]) - s
-        for p in range(P):                       # as np.subtract.at, then np.add.at
-            for c in range(m):
-                g[I[p] * m + c] -= w_v * gap_v[p] * r_v[p, c]
+        # as np.subtract.at, then np.add.at; a slack pair adds an exact zero, so it is skipped:
+        # the same values (a zero's sign at most could differ), and NaN != 0 still goes in
         for p in range(P):
-            for c in range(m):
-                g[J[p] * m + c] += w_v * gap_v[p] * r_v[p, c]
+            if gap_v[p] != 0.0:
+                for c in range(m):
+                    g[I[p] * m + c] -= w_v * gap_v[p] * r_v[p, c]
+        for p in range(P):
+            if gap_v[p] != 0.0:
+                for c in range(m):
+                    g[J[p] * m + c] += w_v * gap_v[p] * r_v[p, c]
         for k in range(n):
             gg += g[k] * g[k]
         for i in range(N):
@@ -386,12 +390,15 @@ def solve(u0, r_o, b_o, weight_o, r_v, b_v, I, J, w_v, newton_steps):
                     for c in range(m):
                         for e in range(m):
                             H[i * m + c, i * m + e] += w_o[i, t] * r_o[i, t, c] * r_o[i, t, e]
-        for sign, first, second in ((1.0, I, I), (1.0, J, J), (-1.0, I, J), (-1.0, J, I)):
+        for kind in range(4):                    # blocks (I, I), (J, J), (I, J), (J, I); a loop over a
+            sign = 1.0 if kind < 2 else -1.0     # tuple of those arrays costs refcounts every turn
             for p in range(P):
                 if gap_v[p] > 0:
+                    row = I[p] if kind == 0 or kind == 2 else J[p]
+                    col = I[p] if kind == 0 or kind == 3 else J[p]
                     for c in range(m):
                         for e in range(m):
-                            H[first[p] * m + c, second[p] * m + e] += sign * (w_v * (r_v[p, c] * r_v[p, e]))
+                            H[row * m + c, col * m + e] += sign * (w_v * (r_v[p, c] * r_v[p, e]))
         for k in range(n):
             H[k, k] += 1.0
         n_blocks = _blocks(gap_o, w_o, gap_v, I, J, parent, involved, order, starts)
@@ -409,9 +416,9 @@ def solve(u0, r_o, b_o, weight_o, r_v, b_v, I, J, w_v, newton_steps):
             if not f_new > f - 1e-4 * alpha * slope + 1e-14 * (1.0 + abs(f)):
                 break
             alpha *= 0.5
-        a[:, :] = new
-        gap_o[:, :] = go_new
-        gap_v[:] = gv_new
+        a, new = new, a                          # the accepted point's buffers swap in: no copies
+        gap_o, go_new = go_new, gap_o
+        gap_v, gv_new = gv_new, gap_v
         f = f_new
     on_o = np.zeros((N, T), np.bool_)
     on_v = np.zeros(P, np.bool_)
