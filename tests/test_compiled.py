@@ -343,6 +343,28 @@ def test_the_smooth_layers_screen_passes_only_rows_the_full_layer_leaves_alone(c
 
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["jit", "python"])
+def test_the_screen_never_passes_a_command_that_is_not_finite(compiled):
+    """A NaN or infinite nominal command goes to the full layer, whether the screen's test about
+    an obstacle runs (it fails on such a command) or no obstacle is present (the screen checks the
+    commands itself), with and without vehicle pairs; the same row with a finite command passes."""
+    from formation_env.compiled import smooth_nsb as kern
+
+    screen = kern._nothing_binds if compiled else getattr(kern._nothing_binds, "py_func", kern._nothing_binds)
+    N, m = 4, 2
+    p = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0], [3.0, 3.0]])
+    v, slots = np.zeros((N, m)), p.copy()
+    obs_p, obs_v, d = np.array([[40.0, 40.0]]), np.zeros((1, m)), np.array([1.0])
+    for present in (np.array([True]), np.array([False])):
+        for vdist in (0.5, -1.0):
+            args = (obs_p, obs_v, present, d, 4.0, 4.0, True, 0.5, vdist)
+            assert screen(p, v, np.zeros((N, m)), slots, *args)
+            for bad in (np.nan, np.inf, -np.inf):
+                u = np.zeros((N, m))
+                u[2, 1] = bad
+                assert not screen(p, v, u, slots, *args), (present, vdist, bad)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["jit", "python"])
 def test_the_pair_screen_decides_as_the_per_pair_test(compiled):
     """The screen's passes over every pair of vehicles (``_no_pair_binds``) and every vehicle about
     an obstacle (``_no_vehicle_binds``), written out to vectorise, decide exactly as the one-task

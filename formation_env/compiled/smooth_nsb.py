@@ -487,12 +487,16 @@ def _nothing_binds(p, v, u_nom, slots, obs_p, obs_v, present, d, k_p, k_d, enclo
             for j in range(k + 1, K):
                 if present[k] and present[j] and not _dist(obs_p, k, obs_p, j) >= d[k] + d[j] + cluster_gap:
                     return False
-    for i in range(N):
-        if not math.isfinite(_l1(u_nom, i)):
-            return False
+    tested = False
     for k in range(K):
-        if present[k] and not _no_vehicle_binds(p, v, u_nom, obs_p, obs_v, k, d[k], k_p, k_d):
-            return False
+        if present[k]:
+            if not _no_vehicle_binds(p, v, u_nom, obs_p, obs_v, k, d[k], k_p, k_d):
+                return False
+            tested = True
+    if not tested:                             # that test fails on a command that is NaN or inf
+        for i in range(N):
+            if not math.isfinite(_l1(u_nom, i)):
+                return False
     return (vehicle_distance < 0 or _pairs_clear_by_slots(p, v, u_nom, slots, vehicle_distance, k_p, k_d)
             or _no_pair_binds(p, v, u_nom, vehicle_distance, k_p, k_d))
 
