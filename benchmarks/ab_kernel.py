@@ -30,8 +30,7 @@ from pathlib import Path
 
 import numpy as np
 from reference_kernel_parts import kernel_inputs
-
-from formation_env.suite.evaluate import write_atomic
+from report import emit
 
 
 def stub_package(checkout: Path, name: str, into: Path) -> None:
@@ -110,9 +109,7 @@ def main(argv=None) -> int:
         for steps in args.steps:
             lines += compare(kernels, steps, args.pairs)
     text = "\n".join(lines)
-    print(text)
-    if args.out:                                       # written whole or not at all
-        write_atomic(Path(args.out), text + "\n")
+    emit(text, args.out)
     return 0
 
 

@@ -17,13 +17,12 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from report import emit
 
 import formation_env as fe
-from formation_env.suite.evaluate import write_atomic
 from formation_env.threads import usable_cpus
 
 ID = "Formation-MovingObstacle-v0"
@@ -73,9 +72,7 @@ def main(argv=None) -> int:
     lines.append("")
     lines.append("Final states of the two loops equal bit for bit at every B.")
     text = "\n".join(lines)
-    print(text)
-    if args.out:                                       # written whole or not at all
-        write_atomic(Path(args.out), text + "\n")
+    emit(text, args.out)
     return 0
 
 

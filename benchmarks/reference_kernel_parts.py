@@ -22,14 +22,13 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from report import emit
 
 import formation_env as fe
 from formation_env.compiled.reference import policy_rows
-from formation_env.suite.evaluate import write_atomic
 from formation_env.threads import kernel_threads, over_rows
 
 ID = "Formation-MovingObstacle-v0"
@@ -123,9 +122,7 @@ def main(argv=None) -> int:
         t = float(np.median(times[name]))
         lines.append(f"| {name} | {1e3 * t:.2f} | {1e6 * t / B:.2f} |")
     text = "\n".join(lines)
-    print(text)
-    if args.out:                                       # written whole or not at all
-        write_atomic(Path(args.out), text + "\n")
+    emit(text, args.out)
     return 0
 
 

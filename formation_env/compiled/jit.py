@@ -105,5 +105,5 @@ def announce_compile(kernel) -> None:
         return
     source = Path(kernel.py_func.__code__.co_filename)
     if not any((source.parent / "__pycache__").glob(f"{source.stem}.{name}-*.nbi")):
-        print(f"formation_env: compiling the reference's kernels ({source.stem}.{name}) once, about 30 s; "
+        print(f"formation_env: compiling the reference's kernels ({source.stem}.{name}) once, about a minute; "
               "numba caches them for later runs", file=sys.stderr)
