@@ -12,6 +12,7 @@ twice: here with the kernels compiled, and once more in a subprocess with
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import subprocess
 import sys
@@ -36,6 +37,11 @@ COMMAND_TOL = 1e-11
 COMMAND_KEYS = {"u", "u_nominal", "v", "max_command_jump"}
 RANDOM = "Formation-RandomObstacles-v0"
 THESIS = [s for s in fe.list_scenarios() if s != RANDOM]
+
+
+def kernel_as(f, compiled: bool):
+    """The kernel ``f`` compiled, or its plain Python function (``f`` itself without numba)."""
+    return f if compiled else getattr(f, "py_func", f)
 
 
 class Recording(fe.NashNSBBCPolicy):
@@ -314,7 +320,7 @@ def test_the_smooth_layers_screen_passes_only_rows_the_full_layer_leaves_alone(c
     from formation_env.compiled import smooth_nsb as kern
     from formation_env.control.nsb_smooth import ENCLOSING_PULL, NEWTON_STEPS
 
-    plain = (lambda f: f) if compiled else (lambda f: getattr(f, "py_func", f))
+    plain = functools.partial(kernel_as, compiled=compiled)
     screen, full, command = plain(kern._nothing_binds), plain(kern._full_command), plain(kern.smooth_command)
     rng = np.random.default_rng(int(thesis))
     N, K, m = 6, 3, 2
@@ -349,7 +355,7 @@ def test_the_screen_never_passes_a_command_that_is_not_finite(compiled):
     commands itself), with and without vehicle pairs; the same row with a finite command passes."""
     from formation_env.compiled import smooth_nsb as kern
 
-    screen = kern._nothing_binds if compiled else getattr(kern._nothing_binds, "py_func", kern._nothing_binds)
+    screen = kernel_as(kern._nothing_binds, compiled)
     N, m = 4, 2
     p = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0], [3.0, 3.0]])
     v, slots = np.zeros((N, m)), p.copy()
@@ -372,7 +378,7 @@ def test_the_pair_screen_decides_as_the_per_pair_test(compiled):
     threshold (a pair placed at ``sigma = d + reach / k_p``)."""
     from formation_env.compiled import smooth_nsb as kern
 
-    plain = (lambda f: f) if compiled else (lambda f: getattr(f, "py_func", f))
+    plain = functools.partial(kernel_as, compiled=compiled)
     pairs, points, one = plain(kern._no_pair_binds), plain(kern._no_vehicle_binds), plain(kern._cannot_bind)
     rng = np.random.default_rng(3)
     k_p, k_d, d = 4.0, 4.0, 0.5
@@ -408,7 +414,7 @@ def test_the_slot_test_passes_only_teams_the_per_pair_test_passes(compiled):
     ``k_p (D - d)`` less 1e-5 of it); it passes most teams sitting in their slots; and a NaN fails it."""
     from formation_env.compiled import smooth_nsb as kern
 
-    plain = (lambda f: f) if compiled else (lambda f: getattr(f, "py_func", f))
+    plain = functools.partial(kernel_as, compiled=compiled)
     slot_test, pairs, one = plain(kern._pairs_clear_by_slots), plain(kern._no_pair_binds), plain(kern._cannot_bind)
     rng = np.random.default_rng(11)
     k_p, k_d, d = 4.0, 4.0, 0.5
@@ -450,7 +456,7 @@ def test_the_block_solve_gives_the_dense_cholesky_bits(compiled):
 
     from formation_env.compiled import smooth_nsb as kern
 
-    plain = (lambda f: f) if compiled else (lambda f: getattr(f, "py_func", f))
+    plain = functools.partial(kernel_as, compiled=compiled)
     blocks, block_solve, dense = plain(kern._blocks), plain(kern._block_solve), plain(kern._cholesky_solve)
     rng = np.random.default_rng(7)
     m, lone = 2, 0
