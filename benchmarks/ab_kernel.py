@@ -59,7 +59,7 @@ def compare(kernels: dict, steps: int, pairs: int) -> list[str]:
     results = {}
     for name, kernel in kernels.items():                       # compile, and the outputs to compare
         got = [np.empty_like(o) for o in outs]
-        kernel(arr, N, m, K, d, side_in.copy(), dp, dv, gain, fs, ints, I, J, *got)
+        kernel(arr, N, m, K, d, side_in, dp, dv, gain, fs, ints, I, J, *got)
         results[name] = got
     old, new = results.values()
     for a, b in zip(old, new, strict=True):
