@@ -105,13 +105,14 @@ def _eval_rows(path):
     return [line.split(",") for line in path.read_text().splitlines()]
 
 
-def test_ppo_interrupted_mid_rollout_resumes_bit_for_bit(tmp_path, monkeypatch):
+@pytest.mark.parametrize("learning_rate", [3e-4, "lin_0.001"])
+def test_ppo_interrupted_mid_rollout_resumes_bit_for_bit(tmp_path, monkeypatch, learning_rate):
     from stable_baselines3.common.callbacks import BaseCallback
 
     import train.run as run_module
 
     kw = dict(num_envs=2, checkpoint_every=512, scenario="Formation-StaticObstacle-v0",
-              algo_kwargs={"n_steps": 128, "batch_size": 128})
+              algo_kwargs={"n_steps": 128, "batch_size": 128, "learning_rate": learning_rate})
     whole = train(_cfg(total_steps=2048, **kw), tmp_path / "whole", progress=False)
 
     class CtrlC(BaseCallback):  # Ctrl-C 76 steps into the rollout that starts at 1024
@@ -128,6 +129,26 @@ def test_ppo_interrupted_mid_rollout_resumes_bit_for_bit(tmp_path, monkeypatch):
     split = train(_cfg(total_steps=2048, **kw), tmp_path / "split", resume=True, progress=False)
     a, b = whole.policy.state_dict(), split.policy.state_dict()
     assert all(th.equal(a[k], b[k]) for k in a)
+    if isinstance(learning_rate, str):      # the resumed run kept the line: 1e-3 at the start, 0 at the end
+        assert split.lr_schedule(1.0) == pytest.approx(1e-3) and split.lr_schedule(0.25) == pytest.approx(2.5e-4)
+        assert split.policy.optimizer.param_groups[0]["lr"] == 0.0       # the last update's progress: 0 left
+
+
+def test_a_linear_schedule_reaches_the_optimiser_and_a_wrong_one_is_refused(tmp_path):
+    from train import schedules
+
+    resolved = schedules.resolve({"learning_rate": "lin_0.002", "clip_range": "lin_0.2", "n_steps": 8})
+    assert resolved["n_steps"] == 8
+    lr = resolved["learning_rate"]
+    assert lr(1.0) == pytest.approx(0.002) and lr(0.5) == pytest.approx(1e-3)
+    assert resolved["clip_range"](0.0) == 0.0
+    cfg = _cfg(total_steps=1024, algo_kwargs={**SMALL, "learning_rate": "lin_0.001"})
+    model = train(cfg, tmp_path / "run", progress=False)
+    assert model.policy.optimizer.param_groups[0]["lr"] == 0.0       # decayed to 0 by the last update
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["algo_kwargs"]["learning_rate"] == "lin_0.001"
+    for bad in ("cos_0.1", "lin_", "lin_-1", "lin_nan", "lin_inf"):
+        with pytest.raises(fe.InvalidArgumentError, match=r"'lin_<start>'"):
+            _cfg(algo_kwargs={"clip_range": bad})
 
 
 def test_a_checkpoint_without_run_state_still_resumes_and_says_so(tmp_path, capsys):

@@ -37,7 +37,7 @@ from formation_env.control.registry import check_policy_spec
 from formation_env.errors import ArgumentTypeError, FormationEnvError, InvalidArgumentError
 from formation_env.progress import Progress
 
-from . import action_units, bc, objective, resume_state
+from . import action_units, bc, objective, resume_state, schedules
 from .adapters import MODES, OBSERVATIONS, RESIDUAL_MODES, REWARDS, FormationSB3VecEnv
 from .files import (
     changed_fields,
@@ -124,7 +124,9 @@ class TrainConfig:
         ``bc_samples`` steps, the online reference labels its states, the policy is refitted on
         everything; needs ``bc_samples``.
     algo_kwargs : dict
-        Passed to the SB3 algorithm (``policy_kwargs`` included).
+        Passed to the SB3 algorithm (``policy_kwargs`` included); ``learning_rate`` and
+        ``clip_range`` may be ``"lin_<start>"``, a linear decay to 0 over the run
+        (:mod:`train.schedules`).
     """
 
     algo: str = "ppo"
@@ -201,6 +203,7 @@ class TrainConfig:
         flag("check_objective", self.check_objective)
         if not isinstance(self.algo_kwargs, dict):
             raise ArgumentTypeError(f"algo_kwargs must be a JSON object, got {self.algo_kwargs!r}")
+        schedules.check(self.algo_kwargs)
         if self.bc_samples and self.mode in RESIDUAL_MODES:
             raise InvalidArgumentError("behaviour cloning warm-starts joint or shared control; the reference's "
                                        "residual is 0")
@@ -389,7 +392,7 @@ rollout is dropped).
     else:
         out.mkdir(parents=True, exist_ok=True)
         env = VecNormalize(venv, gamma=cfg.algo_kwargs.get("gamma", 0.99)) if cfg.normalize else venv
-        policy, kwargs = "MlpPolicy", dict(cfg.algo_kwargs)
+        policy, kwargs = "MlpPolicy", schedules.resolve(cfg.algo_kwargs)
         if cfg.critic == "state":   # MAPPO: the critic on the global state, the actor on its own observation
             from .mappo import CentralCriticPolicy
             policy = CentralCriticPolicy
