@@ -3,8 +3,9 @@
     .venv/bin/python scripts/free_profile.py [--seeds 20] [--out docs/rl/free_profile.md]
 
 On the held-out seeds of ``scripts/free_sanity.py`` (20,000 and up), the reference (the Nash
-command: nothing to avoid on Free), the behaviour-cloned run (``ppo_free_bc_s0``) and the five
-from-scratch seeds of ``ppo_free_kl.json`` (``docs/rl/runs/ppo_free_kl_s<k>``), each episode
+command: nothing to avoid on Free), the behaviour-cloned run (``ppo_free_bc_s0``) and the
+finished from-scratch seeds of ``ppo_free_kl.json`` and ``ppo_free_kl_raw.json``
+(``docs/rl/runs/ppo_free_kl_s<k>``, ``docs/rl/runs/ppo_free_kl_raw_s<k>``), each episode
 recorded by ``formation_env.simulate_batch``. Per time step, averaged over vehicles and seeds:
 the formation error ``|p_i - p_d,i|`` and the command's size ``|u_i|``; the table gives them at
 a few times, the figure (``docs/img/rl_free_profile.png``) at every step.
@@ -82,9 +83,11 @@ def main() -> int:
     seeds = list(range(FIRST_SEED, FIRST_SEED + args.seeds))
     rows = {"reference (Nash)": [fe.make_policy(sc.reference_policy, sc) for _ in seeds],
             "BC + PPO (`ppo_free_bc_s0`)": [TrainedPolicy(sc, RUNS / "ppo_free_bc_s0" / "model.zip") for _ in seeds]}
-    for k in range(5):
-        rows[f"from scratch (`ppo_free_kl_s{k}`)"] = [TrainedPolicy(sc, RUNS / f"ppo_free_kl_s{k}" / "model.zip")
-                                                     for _ in seeds]
+    for config in ("ppo_free_kl", "ppo_free_kl_raw"):
+        for k in range(5):
+            run = RUNS / f"{config}_s{k}"
+            if (run / "meta.json").exists():                  # a finished run
+                rows[f"from scratch (`{run.name}`)"] = [TrainedPolicy(sc, run / "model.zip") for _ in seeds]
     prof = {name: _profile(pols, seeds) for name, pols in rows.items()}
     t = prof["reference (Nash)"][0]
     at = [int(np.argmin(np.abs(t - x))) for x in TIMES]
@@ -108,7 +111,8 @@ def main() -> int:
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     for name, (tt, e, u, _) in prof.items():
-        style = dict(lw=2.2, color="k") if name.startswith("reference") else dict(lw=1.1)
+        style = (dict(lw=2.2, color="k") if name.startswith("reference")
+                 else dict(lw=1.1, ls="--") if "_raw_" in name else dict(lw=1.1))   # dashed: no VecNormalize
         ax[0].semilogy(tt, np.maximum(e, 1e-12), label=name, **style)
         ax[1].semilogy(tt[:len(u)], np.maximum(u, 1e-12), label=name, **style)   # one command per step
     ax[0].set(xlabel="t [s]", ylabel="formation error [m]", title="mean |p_i − p_d,i|")

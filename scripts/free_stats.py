@@ -3,7 +3,8 @@
     .venv/bin/python scripts/free_stats.py [--eval-seeds 20] [--out docs/rl/free_seeds.md]
 
 Reads the runs of ``scripts/free_seeds.py`` (``docs/rl/runs/seeds/<config>_s<k>``) and the five
-seeds of the best Free sanity configuration (``docs/rl/runs/ppo_free_kl_s<k>``), scores every
+seeds of the two best Free sanity configurations (``docs/rl/runs/ppo_free_kl_s<k>``,
+``docs/rl/runs/ppo_free_kl_raw_s<k>``), scores every
 final model, the reference and the ``zero`` floor on the same held-out episodes of the training
 distribution (seeds 20,000 and up), and reports, per configuration:
 
@@ -35,7 +36,10 @@ FIRST_SEED = 20_000
 NAMES = {"ppo_free": (RUNS, "IPPO (critic on the local observation)"),
          "ppo_free_mappo": (RUNS, "MAPPO (critic on the state in the team's frame)"),
          "ppo_free_kl": (Path("docs/rl/runs"),
-                         "IPPO, KL-stopped epochs (`ppo_free_kl.json`: n_steps 128, target_kl 0.01)")}
+                         "IPPO, KL-stopped epochs (`ppo_free_kl.json`: n_steps 128, target_kl 0.01)"),
+         # last: its bootstrap draws come after the others', whose intervals stay as they were
+         "ppo_free_kl_raw": (Path("docs/rl/runs"),
+                             "IPPO, KL-stopped, no VecNormalize (`ppo_free_kl_raw.json`: raw inputs and rewards)")}
 FIGURE = Path("docs/img/rl_free_seeds.png")
 
 
@@ -107,8 +111,14 @@ def main() -> int:
             a, b = costs["ppo_free"], c
             k = min(len(a), len(b))
             d = stratified_interval(b[:k] - a[:k], np.mean)
-            paired = ["", f"MAPPO − IPPO, paired by training seed (0–{k - 1}) and episode: {d[0]:+.4g} "
-                      f"[{d[1]:+.4g}, {d[2]:+.4g}] in Σ J_i."]
+            paired += ["", f"MAPPO − IPPO, paired by training seed (0–{k - 1}) and episode: {d[0]:+.4g} "
+                       f"[{d[1]:+.4g}, {d[2]:+.4g}] in Σ J_i."]
+        if config == "ppo_free_kl_raw" and "ppo_free_kl" in costs:
+            a, b = costs["ppo_free_kl"], c
+            k = min(len(a), len(b))
+            d = stratified_interval(b[:k] - a[:k], np.mean)
+            paired += ["", f"Without VecNormalize − with it (`ppo_free_kl_raw` − `ppo_free_kl`), paired by training "
+                       f"seed (0–{k - 1}) and episode: {d[0]:+.4g} [{d[1]:+.4g}, {d[2]:+.4g}] in Σ J_i."]
     lines = [f"`{SCENARIO}`, {args.eval_seeds} held-out episodes ({FIRST_SEED}–{FIRST_SEED + args.eval_seeds - 1}) "
              "of the training distribution, every policy on the same episodes; intervals are 95 % "
              f"stratified-bootstrap intervals over (training seed, episode), {REPS} resamples, runs "
