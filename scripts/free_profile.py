@@ -45,7 +45,7 @@ def _linear_fit(seeds: list[int], samples: int) -> dict:
     from train import action_units
     from train.adapters import FormationSB3VecEnv
     from train.bc import collect
-    from train.held_out import team_episodes
+    from train.held_out import reference_score, team_episodes
 
     scale = action_units.resolve("reference", SCENARIO, 0)
     demo = FormationSB3VecEnv(SCENARIO, 16, mode="shared", action_scale=scale, reference_info=True, seed=0)
@@ -54,7 +54,6 @@ def _linear_fit(seeds: list[int], samples: int) -> dict:
     W, *_ = np.linalg.lstsq(X, act.astype(float), rcond=None)
     rms = float(np.sqrt(np.mean((act - X @ W) ** 2)))
     held = FormationSB3VecEnv(SCENARIO, len(seeds), mode="shared", action_scale=scale, seed=0, reset_seeds=seeds)
-    from train.held_out import reference_score
 
     def linear(o):
         return (np.hstack([o, np.ones((len(o), 1))]) @ W).astype(np.float32)

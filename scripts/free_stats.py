@@ -40,6 +40,9 @@ NAMES = {"ppo_free": (RUNS, "IPPO (critic on the local observation)"),
          # last: its bootstrap draws come after the others', whose intervals stay as they were
          "ppo_free_kl_raw": (Path("docs/rl/runs"),
                              "IPPO, KL-stopped, no VecNormalize (`ppo_free_kl_raw.json`: raw inputs and rewards)")}
+#: configuration -> (the one it is compared with, paired, after its own rows; the line's label)
+PAIRED = {"ppo_free_mappo": ("ppo_free", "MAPPO − IPPO"),
+          "ppo_free_kl_raw": ("ppo_free_kl", "Without VecNormalize − with it (`ppo_free_kl_raw` − `ppo_free_kl`)")}
 FIGURE = Path("docs/img/rl_free_seeds.png")
 
 
@@ -107,18 +110,13 @@ def main() -> int:
         table.append(f"| {name} | {len(runs)} | {steps:,} | {iqm[0]:.3g} [{iqm[1]:.3g}, {iqm[2]:.3g}] | "
                      f"{diff[0]:+.4g} [{diff[1]:+.4g}, {diff[2]:+.4g}] | {free.mean():.0%} | "
                      + ", ".join(f"{x:.4g}" for x in c.mean(axis=1)) + " |")
-        if config == "ppo_free_mappo" and "ppo_free" in costs:    # drawn before any later group's resamples
-            a, b = costs["ppo_free"], c
+        base, label = PAIRED.get(config, (None, ""))
+        if base in costs:                          # drawn before any later group's resamples
+            a, b = costs[base], c
             k = min(len(a), len(b))
             d = stratified_interval(b[:k] - a[:k], np.mean)
-            paired += ["", f"MAPPO − IPPO, paired by training seed (0–{k - 1}) and episode: {d[0]:+.4g} "
+            paired += ["", f"{label}, paired by training seed (0–{k - 1}) and episode: {d[0]:+.4g} "
                        f"[{d[1]:+.4g}, {d[2]:+.4g}] in Σ J_i."]
-        if config == "ppo_free_kl_raw" and "ppo_free_kl" in costs:
-            a, b = costs["ppo_free_kl"], c
-            k = min(len(a), len(b))
-            d = stratified_interval(b[:k] - a[:k], np.mean)
-            paired += ["", f"Without VecNormalize − with it (`ppo_free_kl_raw` − `ppo_free_kl`), paired by training "
-                       f"seed (0–{k - 1}) and episode: {d[0]:+.4g} [{d[1]:+.4g}, {d[2]:+.4g}] in Σ J_i."]
     lines = [f"`{SCENARIO}`, {args.eval_seeds} held-out episodes ({FIRST_SEED}–{FIRST_SEED + args.eval_seeds - 1}) "
              "of the training distribution, every policy on the same episodes; intervals are 95 % "
              f"stratified-bootstrap intervals over (training seed, episode), {REPS} resamples, runs "
