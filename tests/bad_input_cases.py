@@ -426,11 +426,13 @@ cases("training config", {
     "residual_scale 0": '{"residual_scale": 0}', "algo_kwargs a list": '{"algo_kwargs": [1]}',
     "learning_rate cos_1": '{"algo_kwargs": {"learning_rate": "cos_1"}}',
     "unknown key": '{"learning_rate": 1}', "not JSON": "{algo: ppo", "a list": "[1, 2]", "empty": "",
-    "bc with residual": '{"mode": "residual", "bc_samples": 100}'},
+    "bc with residual": '{"mode": "residual", "bc_samples": 100}',
+    "episode_steps 0": '{"episode_steps": 0}', "episode_steps 2.5": '{"episode_steps": 2.5}'},
       lambda text: with_tmp(lambda tmp: train_config(tmp, text)))
 cases("training config good", {"ppo_joint": "train/configs/ppo_joint.json",
                                "sac_joint": "train/configs/sac_joint.json",
-                               "ppo_free_kl_lin": "train/configs/ppo_free_kl_lin.json"},
+                               "ppo_free_kl_lin": "train/configs/ppo_free_kl_lin.json",
+                               "ppo_free_kl_raw_ep100": "train/configs/ppo_free_kl_raw_ep100.json"},
       lambda path: __import__("train.run", fromlist=["TrainConfig"]).TrainConfig.from_file(path).total_steps,
       expect="accept")
 

@@ -441,6 +441,36 @@ def test_desynchronised_copies_end_their_first_episodes_apart_as_truncations():
         FormationSB3VecEnv(sid, 2, mode="joint", reset_seeds=[1, 2], desync_starts=True)
 
 
+def test_episode_steps_truncates_training_episodes_but_not_the_held_out_ones():
+    from train.run import make_env
+
+    cfg = TrainConfig(scenario="Formation-Free-v0", mode="shared", episode_steps=7, desync_starts=False)
+    env, held_out = make_env(cfg, num_envs=2, seed=3), make_env(cfg, num_envs=2, seed=0, reset_seeds=[5, 6])
+    N, S = env.N, held_out._ep.core.max_episode_steps
+    assert S == fe.get_scenario(cfg.scenario).n_steps > 7
+    for venv, length in ((env, 7), (held_out, S)):
+        venv.reset()
+        ends = []
+        for k in range(1, 2 * length + 1):
+            venv.step_async(np.zeros((2 * N, 2), np.float32))
+            _, _, dones, infos = venv.step_wait()
+            if dones.any():
+                assert dones.all() and all(i["TimeLimit.truncated"] for i in infos)   # bootstrapped
+                ends.append(k)
+        assert ends == [length, 2 * length]
+    # with desync_starts, the first episode is cut at 1 to episode_steps steps, the later ones at episode_steps
+    stagger = make_env(dataclasses.replace(cfg, desync_starts=True), num_envs=8, seed=3)
+    stagger.reset()
+    assert 1 <= stagger._cut.min() and stagger._cut.max() <= 7 and len(set(stagger._cut)) > 1
+    ends = {r: [] for r in range(8)}
+    for k in range(1, 16):
+        stagger.step_async(np.zeros((8 * N, 2), np.float32))
+        dones = stagger.step_wait()[2].reshape(8, N)[:, 0]
+        for r in np.flatnonzero(dones):
+            ends[int(r)].append(k)
+    assert all(e[0] == c and e[1] == c + 7 for (r, e), c in zip(sorted(ends.items()), stagger._cut, strict=True))
+
+
 def test_the_residual_sees_the_reference_and_pays_for_its_size(tmp_path):
     from train.policies import TrainedPolicy
 

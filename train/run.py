@@ -68,6 +68,12 @@ class TrainConfig:
     desync_starts : bool
         Stagger the training copies: each one's first episode is truncated at a random length
         (:mod:`train.adapters`), so they do not all meet each obstacle at the same time.
+    episode_steps : int or None
+        Truncate the training episodes after this many steps (the env's ``max_episode_steps``;
+        a truncation, so the value is bootstrapped); None: the scenario's length. Where what is
+        hard to learn is the start's transient (``Formation-Free-v0``), more of the samples come
+        from it; no observation holds the time, so the policy that is best for the discounted
+        return is the same. The held-out evaluation always runs whole episodes.
     critic : {"local", "state"}
         ``shared`` PPO's critic: on each vehicle's local observation, as its actor (IPPO with
         parameter sharing), or on the global state and the vehicle's index (MAPPO,
@@ -138,6 +144,7 @@ class TrainConfig:
     k_vehicles: int = 0
     agent_id: bool = False
     desync_starts: bool = True
+    episode_steps: int | None = None
     reward: str = "cost"
     scenario: str = "Formation-RandomObstacles-v0"
     num_envs: int = 16
@@ -173,6 +180,8 @@ class TrainConfig:
         integer("k_vehicles", self.k_vehicles, low=0)
         flag("agent_id", self.agent_id)
         flag("desync_starts", self.desync_starts)
+        if self.episode_steps is not None:
+            integer("episode_steps", self.episode_steps, low=1)
         if not isinstance(self.eval_seeds, list) or not self.eval_seeds:
             raise ArgumentTypeError(f"eval_seeds must be a non-empty list of ints >= 0, got {self.eval_seeds!r}")
         for k, s in enumerate(self.eval_seeds):
@@ -245,6 +254,7 @@ def make_env(cfg: TrainConfig, *, num_envs: int, seed: int, reset_seeds=None, re
                               agent_id=cfg.agent_id, desync_starts=cfg.desync_starts and reset_seeds is None,
                               residual_cost=cfg.residual_cost, deviator=cfg.deviator,
                               reference_info=reference_info or cfg.mode in RESIDUAL_MODES,
+                              max_episode_steps=cfg.episode_steps if reset_seeds is None else None,
                               **({} if cfg.reference is None else {"reference": cfg.reference}))
 
 
