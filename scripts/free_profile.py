@@ -4,8 +4,8 @@
 
 On the held-out seeds of ``scripts/free_sanity.py`` (20,000 and up), the reference (the Nash
 command: nothing to avoid on Free), the behaviour-cloned run (``ppo_free_bc_s0``) and the
-finished from-scratch seeds of ``ppo_free_kl.json`` and ``ppo_free_kl_raw.json``
-(``docs/rl/runs/ppo_free_kl_s<k>``, ``docs/rl/runs/ppo_free_kl_raw_s<k>``), each episode
+finished from-scratch seeds of ``ppo_free_kl.json``, ``ppo_free_kl_raw.json`` and
+``ppo_free_kl_raw_std1_lam99.json`` (``docs/rl/runs/<config>_s<k>``), each episode
 recorded by ``formation_env.simulate_batch``. Per time step, averaged over vehicles and seeds:
 the formation error ``|p_i - p_d,i|`` and the command's size ``|u_i|``; the table gives them at
 a few times, the figure (``docs/img/rl_free_profile.png``) at every step.
@@ -15,11 +15,16 @@ the least-squares linear map (with a bias) from the shared local observation to 
 action, fitted on 200,000 vehicle samples of the reference's own rollouts on the training
 seeds (``train.bc.collect``), then run on the same held-out seeds through the training adapter
 (``train.held_out.team_episodes``), against the reference and the zero floor there.
+
+Last, whether the from-scratch policies are timid: each finished seed's command multiplied by a
+gain (``GAINS``; clipped at the actuator bound) on the same seeds. If a louder copy of a policy
+is cheaper, PPO stopped short along a direction it could have followed.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +36,21 @@ SCENARIO = "Formation-Free-v0"
 FIRST_SEED = 20_000
 FIGURE = Path("docs/img/rl_free_profile.png")
 TIMES = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 39.9)
+GAINS = (1.0, 1.5, 2.0, 3.0, 5.0)
+
+
+def _louder(scenario, model, gain: float):
+    """The trained policy at ``model`` with its command multiplied by ``gain`` (at most ``u_max``)."""
+    from train.policies import TrainedPolicy
+
+    class Louder(TrainedPolicy):
+        def _act(self, states):
+            step = super()._act(states)
+            lim = self.scenario.u_max
+            u = np.clip(gain * step.u, -lim, lim)
+            return dataclasses.replace(step, u=u, u_nominal=u, saturated=np.abs(u).max(axis=-1) >= lim)
+
+    return Louder(scenario, model)
 
 
 def _profile(policies, seeds) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -82,7 +102,7 @@ def main() -> int:
     seeds = list(range(FIRST_SEED, FIRST_SEED + args.seeds))
     rows = {"reference (Nash)": [fe.make_policy(sc.reference_policy, sc) for _ in seeds],
             "BC + PPO (`ppo_free_bc_s0`)": [TrainedPolicy(sc, RUNS / "ppo_free_bc_s0" / "model.zip") for _ in seeds]}
-    for config in ("ppo_free_kl", "ppo_free_kl_raw"):
+    for config in ("ppo_free_kl", "ppo_free_kl_raw", "ppo_free_kl_raw_std1_lam99"):
         for k in range(5):
             run = RUNS / f"{config}_s{k}"
             if (run / "meta.json").exists():                  # a finished run
@@ -105,13 +125,25 @@ def main() -> int:
               "| policy | Σ J_i (mean) | / reference's |", "|---|---:|---:|"]
     for name in ("reference", "linear", "zero"):
         lines.append(f"| {name} | {fit[name]:.4g} | {fit[name] / fit['reference']:.4g} |")
+    nash = prof["reference (Nash)"][3]
+    lines += ["", "Each from-scratch seed with its command multiplied by a gain (Σ J_i / the reference's, "
+              "same seeds), and the exploration noise it ended with (the Gaussian's σ per action component, "
+              "in action units, from its `model.zip`):", "",
+              "| policy | σ at the end | " + " | ".join(f"× {g:g}" for g in GAINS) + " |",
+              "|---|---:|" + "---:|" * len(GAINS)]
+    for name in [n for n in rows if n.startswith("from scratch")]:
+        run = RUNS / name.split("`")[1]
+        sigma = float(np.exp(rows[name][0].model.policy.log_std.detach().numpy()).mean())
+        ratios = [_profile([_louder(sc, run / "model.zip", g) for _ in seeds], seeds)[3] / nash for g in GAINS]
+        lines.append(f"| {name} | {sigma:.3g} | " + " | ".join(f"{r:.3g}" for r in ratios) + " |")
     text = "\n".join(lines) + "\n"
     Path(args.out).write_text(text)
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     for name, (tt, e, u, _) in prof.items():
-        style = (dict(lw=2.2, color="k") if name.startswith("reference")
-                 else dict(lw=1.1, ls="--") if "_raw_" in name else dict(lw=1.1))   # dashed: no VecNormalize
+        style = (dict(lw=2.2, color="k") if name.startswith("reference")      # dashed: no VecNormalize,
+                 else dict(lw=1.1, ls=":") if "_raw_std1_" in name                 # dotted: log_std -1, GAE 0.99 too
+                 else dict(lw=1.1, ls="--") if "_raw_" in name else dict(lw=1.1))
         ax[0].semilogy(tt, np.maximum(e, 1e-12), label=name, **style)
         ax[1].semilogy(tt[:len(u)], np.maximum(u, 1e-12), label=name, **style)   # one command per step
     ax[0].set(xlabel="t [s]", ylabel="formation error [m]", title="mean |p_i − p_d,i|")

@@ -7,8 +7,9 @@ configs ``train/configs/ppo_free*.json``), scores each final model, its untraine
 the reference (``nash-nsb-all``, which on Free is the Nash controller: nothing to avoid) and
 the ``zero`` floor on the same held-out seeds of the training distribution (the scenario
 unperturbed, seeds 20,000 and up: none of them trained or evaluated during training), and
-writes the table (paired ratios to the reference, seed by seed) and the learning curves
-(``docs/img/rl_free_sanity.png``, from each run's ``eval.csv``).
+writes the table (paired ratios to the reference, seed by seed) and the learning curves of
+seed 0 of a few configurations (``FIGURE_RUNS``; ``docs/img/rl_free_sanity.png``, from each
+run's ``eval.csv``).
 """
 
 from __future__ import annotations
@@ -26,6 +27,10 @@ RUNS = Path("docs/rl/runs")
 SCENARIO = "Formation-Free-v0"
 FIRST_SEED = 20_000
 FIGURE = Path("docs/img/rl_free_sanity.png")
+#: the runs the figure draws (seed 0 of one configuration per step of docs/rl.md's story; the
+#: table has them all): more lines than matplotlib's ten colours would not be readable
+FIGURE_RUNS = ("ppo_free_umax_s0", "ppo_free_s0", "ppo_free_bc_s0", "ppo_free_kl_s0", "ppo_free_kl_raw_s0",
+               "ppo_free_kl_raw_std2_s0", "ppo_free_kl_raw_std1_s0", "ppo_free_kl_raw_std1_lam99_s0")
 
 
 def _costs(policies: list, seeds: list[int]) -> dict:
@@ -84,7 +89,7 @@ def main() -> int:
             f"training distribution; every policy on the same seeds (`scripts/free_sanity.py`).\n\n")
     text = head + "\n".join(lines) + "\n"
     Path(args.out).write_text(text)
-    plot([read_run(r) for r in runs], FIGURE)
+    plot([read_run(RUNS / name) for name in FIGURE_RUNS], FIGURE)
     print(text)
     return 0
 

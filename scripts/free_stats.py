@@ -3,8 +3,8 @@
     .venv/bin/python scripts/free_stats.py [--eval-seeds 20] [--out docs/rl/free_seeds.md]
 
 Reads the runs of ``scripts/free_seeds.py`` (``docs/rl/runs/seeds/<config>_s<k>``) and the five
-seeds of the two best Free sanity configurations (``docs/rl/runs/ppo_free_kl_s<k>``,
-``docs/rl/runs/ppo_free_kl_raw_s<k>``), scores every
+seeds of the three best Free sanity configurations (``docs/rl/runs/<config>_s<k>`` for
+``ppo_free_kl``, ``ppo_free_kl_raw`` and ``ppo_free_kl_raw_std1_lam99``), scores every
 final model, the reference and the ``zero`` floor on the same held-out episodes of the training
 distribution (seeds 20,000 and up), and reports, per configuration:
 
@@ -12,8 +12,8 @@ distribution (seeds 20,000 and up), and reports, per configuration:
   episode) pair, with a 95 % stratified-bootstrap interval (rliable: runs resampled within each
   evaluation episode, 2,000 resamples);
 * the paired difference ``Σ J_i(policy) - Σ J_i(reference)`` on the same episodes: its mean
-  over the (training seed, episode) pairs with a bootstrap interval of the same kind, and MAPPO
-  minus IPPO paired by training seed and episode;
+  over the (training seed, episode) pairs with a bootstrap interval of the same kind, and the
+  pairs of configurations in ``PAIRED`` (MAPPO minus IPPO, ...) paired by training seed and episode;
 * the contact-free share and each run's own numbers, with the floors.
 
 The learning curves of every run go to ``docs/img/rl_free_seeds.png``.
@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -39,10 +40,15 @@ NAMES = {"ppo_free": (RUNS, "IPPO (critic on the local observation)"),
                          "IPPO, KL-stopped epochs (`ppo_free_kl.json`: n_steps 128, target_kl 0.01)"),
          # last: its bootstrap draws come after the others', whose intervals stay as they were
          "ppo_free_kl_raw": (Path("docs/rl/runs"),
-                             "IPPO, KL-stopped, no VecNormalize (`ppo_free_kl_raw.json`: raw inputs and rewards)")}
+                             "IPPO, KL-stopped, no VecNormalize (`ppo_free_kl_raw.json`: raw inputs and rewards)"),
+         "ppo_free_kl_raw_std1_lam99": (Path("docs/rl/runs"),
+                                        "IPPO, KL-stopped, no VecNormalize, wider exploration, longer GAE "
+                                        "(`ppo_free_kl_raw_std1_lam99.json`: log_std_init −1, gae_lambda 0.99)")}
 #: configuration -> (the one it is compared with, paired, after its own rows; the line's label)
 PAIRED = {"ppo_free_mappo": ("ppo_free", "MAPPO − IPPO"),
-          "ppo_free_kl_raw": ("ppo_free_kl", "Without VecNormalize − with it (`ppo_free_kl_raw` − `ppo_free_kl`)")}
+          "ppo_free_kl_raw": ("ppo_free_kl", "Without VecNormalize − with it (`ppo_free_kl_raw` − `ppo_free_kl`)"),
+          "ppo_free_kl_raw_std1_lam99": ("ppo_free_kl_raw", "Wider exploration and longer GAE − neither "
+                                                            "(`ppo_free_kl_raw_std1_lam99` − `ppo_free_kl_raw`)")}
 FIGURE = Path("docs/img/rl_free_seeds.png")
 
 
@@ -94,7 +100,9 @@ def main() -> int:
              f"{(zero - ref).mean():+.4g} | {zero_free.mean():.0%} | {zero.mean():.4g} |"]
     costs, folders, paired = {}, [], []
     for config, (folder, name) in NAMES.items():
-        runs = sorted(folder.glob(f"{config}_s*"), key=lambda p: int(p.name.rsplit("_s", 1)[1]))
+        # exactly <config>_s<k>: ppo_free_kl_raw_s* would also match ppo_free_kl_raw_std1_lam99_s0
+        runs = sorted((p for p in folder.glob(f"{config}_s*") if re.fullmatch(rf"{re.escape(config)}_s\d+", p.name)),
+                      key=lambda p: int(p.name.rsplit("_s", 1)[1]))
         runs = [r for r in runs if (r / "meta.json").exists()]
         if not runs:
             continue
