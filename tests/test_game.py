@@ -11,12 +11,15 @@ from hypothesis import strategies as st
 
 from formation_env import Formation, FormationGame, NoEquilibriumError, line, triangle
 from formation_env.control.game import (
+    EXACT_STEP_REACH,
     closed_form_solution,
+    hamiltonian,
     integrate_riccati,
     open_loop_equilibrium,
     riccati_by_exact_steps,
     riccati_rhs_dense,
 )
+from formation_env.errors import ArgumentTypeError, InvalidArgumentError
 
 
 def lone_vehicle(m=2):
@@ -174,6 +177,29 @@ def test_stiff_games_solve_without_hanging(kw):
     assert np.all(np.isfinite(sol.gain_axis))
     game = FormationGame(f, 10.0, **kw)
     assert game.stability(0.01)["continuous_stable"]
+
+
+def test_the_exact_step_budget_counts_steps_not_seconds():
+    """The stiff route's guard is a step count: the same game gives the same answer on a busy machine."""
+    f = triangle(4)
+    f = Formation(f.offsets, f.edges, running_weights=[1e6] * len(f.edges), terminal_weights=[1e6] * len(f.edges))
+    A, _, S, G, Hf = FormationGame(f, 10.0).axis_matrices()
+    H0, settled_at = riccati_by_exact_steps(A, S, G, Hf, 10.0)
+    M = hamiltonian(A, S, G)
+    steps = math.ceil(10.0 / (EXACT_STEP_REACH / np.abs(np.linalg.eigvals(M)).max()))
+    used = round(settled_at / (10.0 / steps))            # the step at which it settled
+    assert 1 < used < steps
+    again, at = riccati_by_exact_steps(A, S, G, Hf, 10.0, max_steps=used)     # enough: the same answer
+    np.testing.assert_array_equal(again, H0)
+    assert at == settled_at
+    with pytest.raises(RuntimeError, match=f"budget of {used - 1} steps .*{used - 1} of the {steps}"):
+        riccati_by_exact_steps(A, S, G, Hf, 10.0, max_steps=used - 1)
+    # a budget of exactly the horizon's steps reaches T without raising, settled or not
+    short, at = riccati_by_exact_steps(A, S, G, Hf, 0.05, max_steps=math.ceil(0.05 * steps / 10.0))
+    assert at is None and np.all(np.isfinite(short))
+    for bad, err in ((0, InvalidArgumentError), (2.5, ArgumentTypeError), (True, ArgumentTypeError)):
+        with pytest.raises(err, match="max_steps must be an int"):
+            riccati_by_exact_steps(A, S, G, Hf, 10.0, max_steps=bad)
 
 
 @pytest.mark.parametrize("kw", [dict(control_weight=1e-4), dict(leader_weight=1e6, leader_terminal_weight=1e6)])

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import functools
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -37,7 +36,7 @@ import numpy as np
 import scipy.integrate
 import scipy.linalg
 
-from .._validate import positive
+from .._validate import integer, positive
 from ..errors import ArgumentTypeError, InvalidArgumentError, NoEquilibriumError
 from ..sim.dynamics import zoh_matrices
 from ..sim.formation import Formation
@@ -53,6 +52,9 @@ MAX_EVALS = 400_000
 EXPLICIT_EVALS = 10_000
 #: exact steps span this many time constants of the fastest Hamiltonian mode (cond F <= e^(2 x this))
 EXACT_STEP_REACH = 5.0
+#: exact steps riccati_by_exact_steps may take (a guard against hangs that counts steps, not seconds:
+#: about 10 s for ten vehicles on an idle core; the stiff test games settle within 4,400)
+EXACT_STEP_LIMIT = 25_000
 
 
 # ----------------------------------------------------------------- generic LQ game routes
@@ -176,7 +178,7 @@ def transition_condition(a_cl, T: float, settled_at: float | None, final_a_cl: n
 
 
 def riccati_by_exact_steps(A, S, G, Hf, T: float, *, steady_tol: float = STEADY_TOL,
-                           time_budget: float = 10.0) -> tuple[np.ndarray, float | None]:
+                           max_steps: int = EXACT_STEP_LIMIT) -> tuple[np.ndarray, float | None]:
     """``H_i(0)`` by exact steps of the linear Hamiltonian flow: the stiff route.
 
     Over a step h the Riccati solution maps exactly as ``[F; W] = e^{-M h} [I; H(s)]``,
@@ -185,8 +187,11 @@ def riccati_by_exact_steps(A, S, G, Hf, T: float, *, steady_tol: float = STEADY_
     ``det F`` starts at 1 within a step, so a sign change marks a finite escape inside it.
 
     Returns ``(H0, settled_at)``; raises :class:`NoEquilibriumError` on an escape and
-    ``RuntimeError`` past ``time_budget`` seconds.
+    ``RuntimeError`` when the solution has neither settled nor reached ``T`` after ``max_steps``
+    steps. The budget counts steps, not seconds, so whether a game solves does not depend on how
+    busy the machine is.
     """
+    max_steps = integer("max_steps", max_steps, low=1)
     N, n, _ = S.shape
     M = hamiltonian(A, S, G)
     h = min(T, EXACT_STEP_REACH / max(np.abs(np.linalg.eigvals(M)).max(), 1e-12))
@@ -195,7 +200,6 @@ def riccati_by_exact_steps(A, S, G, Hf, T: float, *, steady_tol: float = STEADY_
     Phi = scipy.linalg.expm(-M * h)
     H = Hf.copy()
     limit = ESCAPE_FACTOR * (1.0 + np.abs(Hf).max())
-    start = time.perf_counter()
     for k in range(steps):
         Y = Phi @ np.vstack([np.eye(n)] + list(H))
         F = Y[:n]
@@ -210,9 +214,10 @@ def riccati_by_exact_steps(A, S, G, Hf, T: float, *, steady_tol: float = STEADY_
         H = new
         if moved <= steady_tol * np.abs(H).max():
             return H, (k + 1) * h
-        if time.perf_counter() - start > time_budget:
-            raise RuntimeError(f"the exact-step Riccati route took over {time_budget:g} s ({k + 1} of {steps} "
-                               f"steps of {h:.3g} s): the game's time scales are too far apart for this horizon")
+        if k + 1 >= max_steps and k + 1 < steps:
+            raise RuntimeError(f"the exact-step Riccati route used its budget of {max_steps} steps of {h:.3g} s "
+                               f"({k + 1} of the {steps} the horizon needs) without settling: the game's time "
+                               f"scales are too far apart for this horizon")
     return H, None
 
 
