@@ -52,8 +52,8 @@ MAX_EVALS = 400_000
 EXPLICIT_EVALS = 10_000
 #: exact steps span this many time constants of the fastest Hamiltonian mode (cond F <= e^(2 x this))
 EXACT_STEP_REACH = 5.0
-#: exact steps riccati_by_exact_steps may take (a guard against hangs that counts steps, not seconds:
-#: about 10 s for ten vehicles on an idle core; the stiff test games settle within 4,400)
+#: exact steps riccati_by_exact_steps may take (a guard against hangs that counts steps, not seconds,
+#: so that whether a game solves does not depend on the machine's load)
 EXACT_STEP_LIMIT = 25_000
 
 
