@@ -3,8 +3,9 @@
     .venv/bin/python scripts/free_stats.py [--eval-seeds 20] [--out docs/rl/free_seeds.md]
 
 Reads the runs of ``scripts/free_seeds.py`` (``docs/rl/runs/seeds/<config>_s<k>``) and the five
-seeds of the three best Free sanity configurations (``docs/rl/runs/<config>_s<k>`` for
-``ppo_free_kl``, ``ppo_free_kl_raw`` and ``ppo_free_kl_raw_std1_lam99``), scores every
+seeds of four Free sanity configurations (``docs/rl/runs/<config>_s<k>`` for
+``ppo_free_kl``, ``ppo_free_kl_raw``, ``ppo_free_kl_raw_std1_lam99`` and
+``ppo_free_kl_raw_std1_lam99_ep50``), scores every
 final model, the reference and the ``zero`` floor on the same held-out episodes of the training
 distribution (seeds 20,000 and up), and reports, per configuration:
 
@@ -43,12 +44,17 @@ NAMES = {"ppo_free": (RUNS, "IPPO (critic on the local observation)"),
                              "IPPO, KL-stopped, no VecNormalize (`ppo_free_kl_raw.json`: raw inputs and rewards)"),
          "ppo_free_kl_raw_std1_lam99": (Path("docs/rl/runs"),
                                         "IPPO, KL-stopped, no VecNormalize, wider exploration, longer GAE "
-                                        "(`ppo_free_kl_raw_std1_lam99.json`: log_std_init −1, gae_lambda 0.99)")}
+                                        "(`ppo_free_kl_raw_std1_lam99.json`: log_std_init −1, gae_lambda 0.99)"),
+         "ppo_free_kl_raw_std1_lam99_ep50": (Path("docs/rl/runs"),
+                                             "the same with training episodes cut at 5 s "
+                                             "(`ppo_free_kl_raw_std1_lam99_ep50.json`: episode_steps 50)")}
 #: configuration -> (the one it is compared with, paired, after its own rows; the line's label)
 PAIRED = {"ppo_free_mappo": ("ppo_free", "MAPPO − IPPO"),
           "ppo_free_kl_raw": ("ppo_free_kl", "Without VecNormalize − with it (`ppo_free_kl_raw` − `ppo_free_kl`)"),
           "ppo_free_kl_raw_std1_lam99": ("ppo_free_kl_raw", "Wider exploration and longer GAE − neither "
-                                                            "(`ppo_free_kl_raw_std1_lam99` − `ppo_free_kl_raw`)")}
+                                                            "(`ppo_free_kl_raw_std1_lam99` − `ppo_free_kl_raw`)"),
+          "ppo_free_kl_raw_std1_lam99_ep50": ("ppo_free_kl_raw_std1_lam99", "Training episodes cut at 5 s − whole "
+                                              "(`ppo_free_kl_raw_std1_lam99_ep50` − `ppo_free_kl_raw_std1_lam99`)")}
 FIGURE = Path("docs/img/rl_free_seeds.png")
 
 

@@ -15,6 +15,7 @@ PYEOF
 $PY scripts/free_sanity.py > /dev/null                          # docs/rl/free_sanity.md, docs/img/rl_free_sanity.png
 $PY scripts/free_stats.py > /dev/null                           # docs/rl/free_seeds.md, docs/img/rl_free_seeds.png
 $PY scripts/free_profile.py > /dev/null                         # docs/rl/free_profile.md, docs/img/rl_free_profile.png
+$PY scripts/free_cost_time.py > /dev/null                       # docs/rl/free_cost_time.md
 $PY scripts/price_of_anarchy.py > /dev/null                     # resumes the committed rows: tables and figure
 $PY scripts/exploitability.py > /dev/null                       # docs/results/exploitability.md
 $PY scripts/exploitability_obstacles.py > /dev/null             # resumes the committed rows; the deviators: docs/img/rl_deviate.png
