@@ -22,7 +22,8 @@ import numpy as np
 RUNS = Path("docs/rl/runs")
 SCENARIO = "Formation-Free-v0"
 FIRST_SEED = 20_000
-CONFIGS = ("ppo_free_kl_raw_std1_lam99", "ppo_free_kl_raw_std1_lam99_60m", "ppo_free_kl_raw_std1_lam99_ep50")
+CONFIGS = ("ppo_free_kl_raw_std1_lam99", "ppo_free_kl_raw_std1_lam99_60m", "ppo_free_kl_raw_std1_lam99_ep50",
+           "ppo_free_kl_raw_std1_lam99_ep25", "ppo_free_kl_raw_std1_lam99_ep50_lin")
 #: window edges [s]
 WINDOWS = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 40.0)
 TERMS = ("cost_formation", "cost_tracking", "cost_control")
