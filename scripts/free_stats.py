@@ -46,7 +46,7 @@ NAMES = {"ppo_free": (RUNS, "IPPO (critic on the local observation)"),
                                         "IPPO, KL-stopped, no VecNormalize, wider exploration, longer GAE "
                                         "(`ppo_free_kl_raw_std1_lam99.json`: log_std_init −1, gae_lambda 0.99)"),
          "ppo_free_kl_raw_std1_lam99_ep50": (Path("docs/rl/runs"),
-                                             "the same with training episodes cut at 5 s "
+                                             "IPPO, as the last, training episodes cut at 5 s "
                                              "(`ppo_free_kl_raw_std1_lam99_ep50.json`: episode_steps 50)")}
 #: configuration -> (the one it is compared with, paired, after its own rows; the line's label)
 PAIRED = {"ppo_free_mappo": ("ppo_free", "MAPPO − IPPO"),
