@@ -141,7 +141,7 @@ def main() -> int:
     text = "\n".join(lines) + "\n"
     write_atomic(Path(args.out), text)
     if folders:
-        plot([read_run(r) for r in folders], FIGURE)
+        plot([read_run(r) for r in folders], FIGURE, group=lambda name: name.rsplit("_s", 1)[0])
     print(text)
     return 0
 

@@ -316,6 +316,31 @@ def test_learning_curves_are_drawn_from_the_eval_logs(tmp_path):
     assert (tmp_path / "c.png").stat().st_size > 10_000
 
 
+def test_grouped_learning_curves_share_a_colour_and_a_legend_entry(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    from train.curves import plot
+
+    drawn, save = [], Figure.savefig
+    monkeypatch.setattr(Figure, "savefig", lambda self, *a, **k: (drawn.append(self), save(self, *a, **k))[1])
+
+    def run(name):
+        return {"name": name, "steps": np.arange(3.0), "game_cost": np.array([3.0, 2.0, 1.0]),
+                "contact_share": np.zeros(3), "wall_seconds": np.arange(3.0),
+                "reference": {"game_cost": 1.0, "contact_share": 0.0}}
+
+    runs = [run("a_s0"), run("a_s1"), run("b_s0")]
+    plot(runs, tmp_path / "g.png", group=lambda name: name.rsplit("_s", 1)[0])
+    contact = drawn[-1].axes[2]
+    assert [t.get_text() for t in contact.get_legend().get_texts()] == ["a", "b", "reference"]
+    colours = [line.get_color() for line in contact.get_lines()[:3]]
+    assert colours[0] == colours[1] != colours[2]
+    plot(runs, tmp_path / "u.png")                      # ungrouped: a colour and an entry per run
+    contact = drawn[-1].axes[2]
+    assert [t.get_text() for t in contact.get_legend().get_texts()] == ["a_s0", "a_s1", "b_s0", "reference"]
+    assert len({line.get_color() for line in contact.get_lines()[:3]}) == 3
+
+
 def test_a_trained_model_is_named_on_the_command_line(tmp_path, capsys):
     from formation_env.cli import main as cli
 

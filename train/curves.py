@@ -39,7 +39,12 @@ def read_run(folder) -> dict:
             "reference": json.loads((folder / "reference.json").read_text())}
 
 
-def plot(runs: list[dict], path) -> Path:
+def plot(runs: list[dict], path, group=None) -> Path:
+    """Learning curves of ``runs`` (:func:`read_run`'s) to ``path``.
+
+    ``group(name) -> label``, if given, draws the runs of one label in one colour with one legend
+    entry (many seeds of a few configurations); otherwise every run has its own colour and entry.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -48,10 +53,13 @@ def plot(runs: list[dict], path) -> Path:
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, 3 if timed else 2)
     ax_cost, ax_contact = axes[0], axes[-1]
-    for n, run in enumerate(runs):
-        color = f"C{n}"
+    labels = [group(run["name"]) if group else run["name"] for run in runs]
+    colours = {lab: f"C{n}" for n, lab in enumerate(dict.fromkeys(labels))}
+    for n, (run, lab) in enumerate(zip(runs, labels, strict=True)):
+        color = colours[lab]
+        first = labels.index(lab) == n                   # one legend entry per label
         ax_cost.plot(run["steps"], run["game_cost"], color=color, label=run["name"])
-        ax_contact.plot(run["steps"], run["contact_share"], color=color, label=run["name"])
+        ax_contact.plot(run["steps"], run["contact_share"], color=color, label=lab if first else None)
         ref = run["reference"]
         ax_cost.axhline(ref["game_cost"], color=color, ls="--", lw=0.8)
         if timed:
