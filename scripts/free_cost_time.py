@@ -54,6 +54,7 @@ def main() -> int:
 
     import formation_env as fe
     from train.adapters import FormationSB3VecEnv
+    from train.files import write_atomic
 
     torch.set_num_threads(1)
     seeds = list(range(FIRST_SEED, FIRST_SEED + args.seeds))
@@ -91,7 +92,7 @@ def main() -> int:
             cells.append(f"{part:.3g}" if c is nash else f"{part:.3g} ({part - base:+.3g})")
         lines.append(f"| {name} | {c.sum():.4g} | " + " | ".join(cells) + " |")
     text = "\n".join(lines) + "\n"
-    Path(args.out).write_text(text)
+    write_atomic(Path(args.out), text)
     print(text)
     return 0
 
