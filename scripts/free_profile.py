@@ -6,8 +6,8 @@ On the held-out seeds of ``scripts/free_sanity.py`` (20,000 and up), the referen
 command: nothing to avoid on Free), the behaviour-cloned run (``ppo_free_bc_s0``) and the
 finished from-scratch seeds of ``ppo_free_kl.json``, ``ppo_free_kl_raw.json`` and
 ``ppo_free_kl_raw_std1_lam99.json`` and its runs continued to 60 M samples
-(``ppo_free_kl_raw_std1_lam99_60m.json``) and ``ppo_free_kl_raw_std1_lam99_ep50.json``
-(``docs/rl/runs/<config>_s<k>``), each episode
+(``ppo_free_kl_raw_std1_lam99_60m.json``), ``ppo_free_kl_raw_std1_lam99_ep50.json`` and
+``ppo_free_kl_raw_std1_lam99_ep50_lin.json`` (``docs/rl/runs/<config>_s<k>``), each episode
 recorded by ``formation_env.simulate_batch``. Per time step, averaged over vehicles and seeds:
 the formation error ``|p_i - p_d,i|`` and the command's size ``|u_i|``; the table gives them at
 a few times, the figure (``docs/img/rl_free_profile.png``) at every step.
@@ -105,7 +105,7 @@ def main() -> int:
     rows = {"reference (Nash)": [fe.make_policy(sc.reference_policy, sc) for _ in seeds],
             "BC + PPO (`ppo_free_bc_s0`)": [TrainedPolicy(sc, RUNS / "ppo_free_bc_s0" / "model.zip") for _ in seeds]}
     for config in ("ppo_free_kl", "ppo_free_kl_raw", "ppo_free_kl_raw_std1_lam99", "ppo_free_kl_raw_std1_lam99_60m",
-                   "ppo_free_kl_raw_std1_lam99_ep50"):
+                   "ppo_free_kl_raw_std1_lam99_ep50", "ppo_free_kl_raw_std1_lam99_ep50_lin"):
         for k in range(5):
             run = RUNS / f"{config}_s{k}"
             if (run / "meta.json").exists():                  # a finished run

@@ -31,7 +31,8 @@ FIGURE = Path("docs/img/rl_free_sanity.png")
 #: table has them all): more lines than matplotlib's ten colours would not be readable
 FIGURE_RUNS = ("ppo_free_umax_s0", "ppo_free_s0", "ppo_free_bc_s0", "ppo_free_kl_s0", "ppo_free_kl_raw_s0",
                "ppo_free_kl_raw_std2_s0", "ppo_free_kl_raw_std1_s0",
-               "ppo_free_kl_raw_std1_lam99_60m_s0")   # its first 30 M samples are ppo_free_kl_raw_std1_lam99_s0
+               "ppo_free_kl_raw_std1_lam99_60m_s0",   # its first 30 M samples are ppo_free_kl_raw_std1_lam99_s0
+               "ppo_free_kl_raw_std1_lam99_ep50_s0")
 
 
 def _costs(policies: list, seeds: list[int]) -> dict:
