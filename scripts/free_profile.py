@@ -41,18 +41,21 @@ TIMES = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 39.9)
 GAINS = (1.0, 1.5, 2.0, 3.0, 5.0)
 
 
-def _louder(scenario, model, gain: float):
-    """The trained policy at ``model`` with its command multiplied by ``gain`` (at most ``u_max``)."""
-    from train.policies import TrainedPolicy
+class _Louder(fe.Policy):
+    """``policy`` (already loaded) with its command multiplied by ``gain`` (at most ``u_max``)."""
 
-    class Louder(TrainedPolicy):
-        def _act(self, states):
-            step = super()._act(states)
-            lim = self.scenario.u_max
-            u = np.clip(gain * step.u, -lim, lim)
-            return dataclasses.replace(step, u=u, u_nominal=u, saturated=np.abs(u).max(axis=-1) >= lim)
+    def __init__(self, policy, gain: float) -> None:
+        super().__init__(policy.scenario)
+        self.policy, self.gain = policy, gain
 
-    return Louder(scenario, model)
+    def reset(self) -> None:
+        self.policy.reset()
+
+    def _act(self, states):
+        step = self.policy._act(states)
+        lim = self.scenario.u_max
+        u = np.clip(self.gain * step.u, -lim, lim)
+        return dataclasses.replace(step, u=u, u_nominal=u, saturated=np.abs(u).max(axis=-1) >= lim)
 
 
 def _profile(policies, seeds) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -135,9 +138,9 @@ def main() -> int:
               "| policy | σ at the end | " + " | ".join(f"× {g:g}" for g in GAINS) + " |",
               "|---|---:|" + "---:|" * len(GAINS)]
     for name in [n for n in rows if n.startswith("from scratch")]:
-        run = RUNS / name.split("`")[1]
         sigma = float(np.exp(rows[name][0].model.policy.log_std.detach().numpy()).mean())
-        ratios = [_profile([_louder(sc, run / "model.zip", g) for _ in seeds], seeds)[3] / nash for g in GAINS]
+        # the seeds' loaded policies, each wrapped: no model is read from disk again
+        ratios = [_profile([_Louder(p, g) for p in rows[name]], seeds)[3] / nash for g in GAINS]
         lines.append(f"| {name} | {sigma:.3g} | " + " | ".join(f"{r:.3g}" for r in ratios) + " |")
     text = "\n".join(lines) + "\n"
     Path(args.out).write_text(text)
