@@ -55,11 +55,11 @@ def main() -> int:
     import formation_env as fe
     from train.adapters import FormationSB3VecEnv
     from train.files import write_atomic
+    from train.held_out import reference_actor
 
     torch.set_num_threads(1)
     seeds = list(range(FIRST_SEED, FIRST_SEED + args.seeds))
     sc = fe.get_scenario(SCENARIO)
-    ref = fe.make_policy(sc.reference_policy, sc)
     rows = {}
     for config in CONFIGS:
         for k in range(5):
@@ -70,10 +70,7 @@ def main() -> int:
             env = FormationSB3VecEnv(SCENARIO, len(seeds), mode="shared", action_scale=meta["action_scale"],
                                      seed=0, reset_seeds=seeds)
             if "reference (Nash)" not in rows:
-                def nash(_obs, env=env):
-                    u = ref(env.states()) / env.scale
-                    return np.clip(u.reshape(env.num_envs, -1), -env.action_bound, env.action_bound).astype(np.float32)
-                rows["reference (Nash)"] = _cost_per_step(env, nash)
+                rows["reference (Nash)"] = _cost_per_step(env, reference_actor(env))
             model = PPO.load(str(run / "model.zip"), device="cpu")
             rows[f"`{run.name}`"] = _cost_per_step(env, lambda o, m=model: m.predict(o, deterministic=True)[0])
     dt = sc.dt

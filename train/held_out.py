@@ -44,16 +44,22 @@ def team_episodes(env, act) -> dict:
     return out
 
 
-def reference_score(env) -> dict:
-    """:func:`team_episodes` of the reference controller (residual and deviate modes: a zero residual)."""
-    if env.residual:
-        return team_episodes(env, lambda obs: np.zeros((env.num_envs,) + env.action_space.shape, np.float32))
+def reference_actor(env):
+    """``act(obs) -> actions`` of ``env`` that make its copies run the reference controller (in
+    action units, within the action box; it reads the copies' states, not ``obs``)."""
     ref = make_policy(env.scenario.reference_policy, env.scenario)
 
     def act(_obs):
         u = ref(env.states()) / env.scale
         return np.clip(u.reshape(env.num_envs, -1), -env.action_bound, env.action_bound).astype(np.float32)
-    return team_episodes(env, act)
+    return act
+
+
+def reference_score(env) -> dict:
+    """:func:`team_episodes` of the reference controller (residual and deviate modes: a zero residual)."""
+    if env.residual:
+        return team_episodes(env, lambda obs: np.zeros((env.num_envs,) + env.action_space.shape, np.float32))
+    return team_episodes(env, reference_actor(env))
 
 
 class HeldOutEval(BaseCallback):
