@@ -3,9 +3,9 @@
     .venv/bin/python scripts/free_stats.py [--eval-seeds 20] [--out docs/rl/free_seeds.md]
 
 Reads the runs of ``scripts/free_seeds.py`` (``docs/rl/runs/seeds/<config>_s<k>``) and the five
-seeds of four Free sanity configurations (``docs/rl/runs/<config>_s<k>`` for
-``ppo_free_kl``, ``ppo_free_kl_raw``, ``ppo_free_kl_raw_std1_lam99`` and
-``ppo_free_kl_raw_std1_lam99_ep50``), scores every
+seeds of six Free sanity configurations (``docs/rl/runs/<config>_s<k>`` for ``ppo_free_kl``,
+``ppo_free_kl_raw``, ``ppo_free_kl_raw_std1_lam99``, ``ppo_free_kl_raw_std1_lam99_ep50``,
+``ppo_free_kl_raw_std1_lam99_ep50_lin`` and BC + PPO's ``ppo_free_bc``), scores every
 final model, the reference and the ``zero`` floor on the same held-out episodes of the training
 distribution (seeds 20,000 and up), and reports, per configuration:
 
@@ -47,14 +47,21 @@ NAMES = {"ppo_free": (RUNS, "IPPO (critic on the local observation)"),
                                         "(`ppo_free_kl_raw_std1_lam99.json`: log_std_init −1, gae_lambda 0.99)"),
          "ppo_free_kl_raw_std1_lam99_ep50": (Path("docs/rl/runs"),
                                              "IPPO, as the last, training episodes cut at 5 s "
-                                             "(`ppo_free_kl_raw_std1_lam99_ep50.json`: episode_steps 50)")}
+                                             "(`ppo_free_kl_raw_std1_lam99_ep50.json`: episode_steps 50)"),
+         "ppo_free_kl_raw_std1_lam99_ep50_lin": (Path("docs/rl/runs"),
+                                                 "IPPO, as the last, learning rate decayed linearly to 0 "
+                                                 "(`ppo_free_kl_raw_std1_lam99_ep50_lin.json`: lin_0.0003)"),
+         "ppo_free_bc": (Path("docs/rl/runs"), "BC + critic warm-up, then PPO (`ppo_free_bc.json`)")}
 #: configuration -> (the one it is compared with, paired, after its own rows; the line's label)
 PAIRED = {"ppo_free_mappo": ("ppo_free", "MAPPO − IPPO"),
           "ppo_free_kl_raw": ("ppo_free_kl", "Without VecNormalize − with it (`ppo_free_kl_raw` − `ppo_free_kl`)"),
           "ppo_free_kl_raw_std1_lam99": ("ppo_free_kl_raw", "Wider exploration and longer GAE − neither "
                                                             "(`ppo_free_kl_raw_std1_lam99` − `ppo_free_kl_raw`)"),
           "ppo_free_kl_raw_std1_lam99_ep50": ("ppo_free_kl_raw_std1_lam99", "Training episodes cut at 5 s − whole "
-                                              "(`ppo_free_kl_raw_std1_lam99_ep50` − `ppo_free_kl_raw_std1_lam99`)")}
+                                              "(`ppo_free_kl_raw_std1_lam99_ep50` − `ppo_free_kl_raw_std1_lam99`)"),
+          "ppo_free_kl_raw_std1_lam99_ep50_lin": ("ppo_free_kl_raw_std1_lam99_ep50", "Learning rate decayed − constant "
+                                                  "(`ppo_free_kl_raw_std1_lam99_ep50_lin` − "
+                                                  "`ppo_free_kl_raw_std1_lam99_ep50`)")}
 FIGURE = Path("docs/img/rl_free_seeds.png")
 
 
