@@ -85,12 +85,13 @@ def report(rows: list[dict], runs: list[Path], scenarios: list[str], seeds: list
     grouped = groups(rows, scenarios)
     out = [f"{len(runs)} training seeds of the team residual (`{runs[0].parent}`, trained on `{training}`) on "
            f"{len(scenarios)} registered scenarios under the suite's perturbation, {len(seeds)} episodes each "
-           f"(seeds {seeds[0]}–{seeds[-1]}), every policy on the same episodes, against the reference the residuals "
-           f"correct (`{REFERENCE}`, every vehicle avoiding); made with `.venv/bin/python scripts/residual_suite.py`, "
-           "the suite's rows in [suite_residual/](suite_residual/). Intervals: rliable's 95 % stratified bootstrap "
-           f"over (training seed, episode), runs resampled within each episode, {REPS} resamples. "
-           "\"inside\": the scenario as registered lies inside the training distribution (`train.distribution`); "
-           "under the suite's perturbation (initial offsets up to 0.2 m) none does.", ""]
+           f"(seeds {seeds[0]}–{seeds[-1]}), {len(rows):,} episodes in all, every policy on the same episodes, "
+           f"against the reference the residuals correct (`{REFERENCE}`, every vehicle avoiding); made with "
+           "`.venv/bin/python scripts/residual_suite.py`, the suite's rows in [suite_residual/](suite_residual/). "
+           "Intervals: rliable's 95 % stratified bootstrap over (training seed, episode), runs resampled within "
+           f"each episode, {REPS} resamples. \"inside\": the scenario as registered lies inside the training "
+           "distribution (`train.distribution`); under the suite's perturbation (initial offsets up to 0.2 m) "
+           "none does.", ""]
     dup = [g for g in grouped if len(g) > 1]
     out += [f"Counted once (equal rows for every policy and seed): {'; '.join(' = '.join(g) for g in dup)}."
             if dup else "No two scenarios give equal rows.", ""]

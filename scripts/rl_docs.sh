@@ -20,6 +20,7 @@ $PY scripts/price_of_anarchy.py > /dev/null                     # resumes the co
 $PY scripts/exploitability.py > /dev/null                       # docs/results/exploitability.md
 $PY scripts/exploitability_obstacles.py > /dev/null             # resumes the committed rows; the deviators: docs/img/rl_deviate.png
 $PY scripts/residual_team.py > /dev/null                        # docs/rl/residual.md (the residual runs on RandomObstacles)
+$PY scripts/residual_suite.py > /dev/null                       # resumes the committed rows: docs/rl/residual_suite.md
 $PY -m train.curves docs/rl/runs/residual/residual_random-seed* --out docs/img/rl_residual.png > /dev/null
 { head -n 7 docs/rl/distribution.md; $PY -m train.distribution; } > /tmp/rl_docs_distribution.md   # its 7-line header kept
 mv /tmp/rl_docs_distribution.md docs/rl/distribution.md
