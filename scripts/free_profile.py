@@ -101,6 +101,7 @@ def main() -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from train.files import write_atomic
     from train.policies import TrainedPolicy
 
     sc = fe.get_scenario(SCENARIO)
@@ -143,7 +144,7 @@ def main() -> int:
         ratios = [_profile([_Louder(p, g) for p in rows[name]], seeds)[3] / nash for g in GAINS]
         lines.append(f"| {name} | {sigma:.3g} | " + " | ".join(f"{r:.3g}" for r in ratios) + " |")
     text = "\n".join(lines) + "\n"
-    Path(args.out).write_text(text)
+    write_atomic(Path(args.out), text)
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     for name, (tt, e, u, _) in prof.items():

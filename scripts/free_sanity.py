@@ -61,6 +61,7 @@ def main() -> int:
     ap.add_argument("--out", default="docs/rl/free_sanity.md")
     args = ap.parse_args()
     from train.curves import plot, read_run
+    from train.files import write_atomic
     from train.policies import TrainedPolicy
 
     sc = fe.get_scenario(SCENARIO)
@@ -90,7 +91,7 @@ def main() -> int:
     head = (f"`{SCENARIO}`, {args.seeds} held-out seeds ({FIRST_SEED}–{FIRST_SEED + args.seeds - 1}), the "
             f"training distribution; every policy on the same seeds (`scripts/free_sanity.py`).\n\n")
     text = head + "\n".join(lines) + "\n"
-    Path(args.out).write_text(text)
+    write_atomic(Path(args.out), text)
     plot([read_run(RUNS / name) for name in FIGURE_RUNS], FIGURE)
     print(text)
     return 0

@@ -60,25 +60,22 @@ def groups(rows: list[dict], scenarios: list[str]) -> list[list[str]]:
     return list(seen.values())
 
 
-def _matrix(rows, policies, sid, seeds, field="cost_total") -> np.ndarray:
-    by = {(r["policy"], r["seed"]): r for r in rows if r["scenario"] == sid}
-    return np.array([[by[(p, s)][field] for s in seeds] for p in policies], dtype=float)
+def _matrix(by, policies, sid, seeds) -> np.ndarray:
+    """Σ J_i of ``policies`` (rows) on ``sid``'s ``seeds`` (columns); ``by``: (policy, scenario, seed) -> row."""
+    return np.array([[by[(p, sid, s)]["cost_total"] for s in seeds] for p in policies], dtype=float)
 
 
-def _free(rows, policies, sid, seeds) -> float:
-    by = {(r["policy"], r["seed"]): r for r in rows if r["scenario"] == sid}
-    return float(np.mean([fe.contact_free(by[(p, s)]) for p in policies for s in seeds]))
+def _free(by, policies, sid, seeds) -> float:
+    return float(np.mean([fe.contact_free(by[(p, sid, s)]) for p in policies for s in seeds]))
 
 
 def report(rows: list[dict], runs: list[Path], scenarios: list[str], seeds: list[int], training: str) -> str:
-    from scipy.stats import trim_mean
+    from rliable.metrics import aggregate_iqm as iqm
 
     from train.distribution import outside
     from train.stats import REPS, stratified_interval
 
-    def iqm(s):
-        return trim_mean(s.ravel(), 0.25)
-
+    by = {(r["policy"], r["scenario"], r["seed"]): r for r in rows}
     np.random.seed(0)  # noqa: NPY002 - rliable draws its bootstrap from numpy's global generator
     ks = [r.name.rsplit("seed", 1)[1] for r in runs]
     learned, untrained = [f"residual-s{k}" for k in ks], [f"untrained-s{k}" for k in ks]
@@ -102,21 +99,20 @@ def report(rows: list[dict], runs: list[Path], scenarios: list[str], seeds: list
     players = {"reference": [], "learned": []}
     for g in grouped:
         sid = g[0]
-        ref = _matrix(rows, [REFERENCE], sid, seeds)[0]
-        L, U = _matrix(rows, learned, sid, seeds), _matrix(rows, untrained, sid, seeds)
+        ref = _matrix(by, [REFERENCE], sid, seeds)[0]
+        L, U = _matrix(by, learned, sid, seeds), _matrix(by, untrained, sid, seeds)
         d = stratified_interval(L - ref[None], np.mean)
         du = stratified_interval(U - ref[None], np.mean)
         inside = not outside(training, sid)
         for part in ("all", "inside") if inside else ("all",):
             pooled[part][0].append(L / ref[None])
             pooled[part][1].append(U / ref[None])
-        by = {(r["policy"], r["seed"]): r for r in rows if r["scenario"] == sid}
-        players["reference"] += [by[(REFERENCE, s)]["player_costs"] for s in seeds]
-        players["learned"] += [np.mean([by[(p, s)]["player_costs"] for p in learned], axis=0) for s in seeds]
-        floors = ", ".join(f"{_free(rows, [f], sid, seeds):.0%}" for f in FLOORS)
+        players["reference"] += [by[(REFERENCE, sid, s)]["player_costs"] for s in seeds]
+        players["learned"] += [np.mean([by[(p, sid, s)]["player_costs"] for p in learned], axis=0) for s in seeds]
+        floors = ", ".join(f"{_free(by, [f], sid, seeds):.0%}" for f in FLOORS)
         out.append(f"| {' = '.join(g)} | {'yes' if inside else 'no'} | {ref.mean():.4g} | "
-                   f"{_free(rows, [REFERENCE], sid, seeds):.0%} | {du[0]:+.3g} [{du[1]:+.3g}, {du[2]:+.3g}] | "
-                   f"{d[0]:+.3g} [{d[1]:+.3g}, {d[2]:+.3g}] | {_free(rows, learned, sid, seeds):.0%} | {floors} |")
+                   f"{_free(by, [REFERENCE], sid, seeds):.0%} | {du[0]:+.3g} [{du[1]:+.3g}, {du[2]:+.3g}] | "
+                   f"{d[0]:+.3g} [{d[1]:+.3g}, {d[2]:+.3g}] | {_free(by, learned, sid, seeds):.0%} | {floors} |")
     out += ["", "Pooled over the distinct scenarios: IQM of Σ J_i / the reference's over (training seed, scenario × "
             "episode).", "", "| scenarios | tasks | untrained residual | learned residual |", "|---|---:|---:|---:|"]
     for part, label in (("all", f"all {len(grouped)} distinct"), ("inside", "inside the training distribution, "
