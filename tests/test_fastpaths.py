@@ -1,5 +1,7 @@
 """Each fast path of the core against its plain version, on both sides of every switch."""
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -150,7 +152,9 @@ def test_the_core_takes_the_kernels_exactly_where_numba_compiles():
     k = fastpaths.compiled_kernels()
     assert (k is not None) == jit.JIT
     if k is not None:
-        assert (k.costs, k.layout) == (kernels, layout)
+        from formation_env.compiled import step
+
+        assert (k.costs, k.layout, k.step) == (kernels, layout, step)
 
 
 @pytest.mark.skipif(not jit.JIT, reason="numba off: the array code is all there is")
@@ -176,3 +180,107 @@ def test_vector_env_steps_are_the_same_bits_with_the_kernels_and_the_array_code(
                     np.testing.assert_array_equal(x[key], y[key], err_msg=key)
             else:
                 np.testing.assert_array_equal(x, y)
+
+
+# the core's fused step (formation_env/compiled/step.py) against its step by the separate kernels
+def _three_d():
+    return fe.Scenario(id="Formation-Test3D-v0", formation=fe.triangle(3, m=3),
+                       reference=fe.StraightLine((0, 0, 0), (1, 0, 0)), init_noise=0.3,
+                       obstacles=(fe.Obstacle((3, 0.2, 0.1), 0.6, velocity=(-0.5, 0, 0), appear_time=1.0),),
+                       duration=6.0)
+
+
+def _steps_by_both_routes(monkeypatch, scenario, B, steps, max_episode_steps=None):
+    """Every step's outputs of a core with the fused step and of one without it (the separate kernels)."""
+    from formation_env.sim import core as core_module
+
+    def run(fused):
+        monkeypatch.setattr(core_module, "advance", fastpaths.advance if fused else lambda *a, **k: None)
+        c = BatchCore(scenario, B, max_episode_steps=max_episode_steps)
+        c.reset(seeds=list(range(B)))
+        rng, out = np.random.default_rng(1), []
+        for _ in range(steps):
+            u = rng.uniform(-scenario.u_max, scenario.u_max, (B, c.N, c.m))
+            costs = c.running_costs(u)                       # of the state the action is taken in
+            c.step(u)
+            took = "state" in c._memo
+            obs, veh = c.clearances()
+            out.append(dict(took=took, p=c.p, v=c.v, obs=obs, veh=veh, slot=c.slot_errors(), state=c.state(),
+                            **costs))
+        g = c.geometry()                                   # computed from the state after a fused step too
+        out.append(dict(err=g.err, rel=g.obs_rel, dist=g.obs_dist, surfaces=c.surfaces(), again=c.state(),
+                        clear=np.stack(c.clearances())))
+        return out
+
+    return run(True), run(False)
+
+
+@pytest.mark.skipif(not jit.JIT, reason="numba off: the array code is all there is")
+@pytest.mark.parametrize(("sid", "B"), [("Formation-MovingObstacle-v0", 60), ("Formation-Free-v0", 60),
+                                        ("Formation-AppearingBigObstacle-v0", 600),
+                                        ("Formation-RandomObstacles-v0", 80), ("3d", 200)])
+def test_the_fused_step_gives_the_separate_kernels_bits(monkeypatch, sid, B):
+    sc = _three_d() if sid == "3d" else fe.get_scenario(sid, init_noise=0.3)
+    if sid == "Formation-RandomObstacles-v0":                # six drawn per row, moving ones among them
+        sc = dataclasses.replace(sc, random_obstacles=fe.RandomObstacles(count=6, gap=1.0))
+    fused, separate = _steps_by_both_routes(monkeypatch, sc, B, 200 if sid != "3d" else 55)
+    assert B * sc.formation.n_vehicles > fastpaths.PAIRWISE_MAX_VEHICLES      # where the core takes it
+    assert all(s["took"] for s in fused[:-1]) and not any(s["took"] for s in separate[:-1])
+    for a, b in zip(fused, separate, strict=True):
+        assert a.keys() == b.keys()
+        for key in a:
+            if key != "took":
+                np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    if sc.n_obstacle_slots:                                  # obstacles there, and appearing on the way
+        there = [np.isfinite(s["obs"]).all(axis=1) for s in fused[:-1]]
+        assert there[-1].all()
+        assert not there[0].any() if sid in ("3d", "Formation-AppearingBigObstacle-v0") else there[0].all()
+
+
+@pytest.mark.skipif(not jit.JIT, reason="numba off: the array code is all there is")
+def test_the_fused_step_hands_each_result_out_once_and_steps_past_the_tables_without_it(monkeypatch):
+    sc = fe.get_scenario("Formation-MovingObstacle-v0")
+    c = BatchCore(sc, 60, max_episode_steps=3)
+    c.reset(seeds=list(range(60)))
+    u = np.zeros((60, 10, 2))
+    c.step(u)
+    first = c.state()
+    first[:] = np.nan                                        # the caller's to change
+    assert np.isfinite(c.state()).all()
+    a, b = c.clearances(), c.clearances()
+    assert a[0] is not b[0]
+    np.testing.assert_array_equal(a[0], b[0])
+    # the tables hold steps 0 .. max_episode_steps; past them the array route steps on, the same values
+    fused, separate = _steps_by_both_routes(monkeypatch, sc, 60, 6, max_episode_steps=3)
+    assert [s["took"] for s in fused[:-1]] == [True, True, True, False, False, False]
+    for a, b in zip(fused, separate, strict=True):
+        for key in a:
+            if key != "took":
+                np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+@pytest.mark.parametrize("compiled", KERNEL_RUNS)
+def test_the_fused_kernel_runs_as_plain_python_too(compiled):
+    """The kernel as written (numba off) and compiled fill the same bits as the core's array route."""
+    from formation_env.compiled import step as step_kernels
+
+    sc = fe.get_scenario("Formation-AppearingBigObstacle-v0", init_noise=0.3)
+    B = 7
+    c = BatchCore(sc, B)
+    c.reset(seeds=list(range(B)))
+    for _ in range(150):                                     # the obstacle is there, near the team
+        c.step(np.zeros((B, c.N, c.m)))
+    u = np.random.default_rng(3).uniform(-1, 1, (B, c.N, c.m))
+    out = fastpaths.Advanced(np.empty((B, c.N, c.m)), np.empty((B, c.N, c.m)), *(np.empty((B, c.N)) for _ in range(5)),
+                             np.empty((B, c.layout.dim)))
+    E = c._edges
+    _kernel(step_kernels.advance_rows, compiled)(
+        c.p, c.v, u, c.steps + 1, sc.dt, *c._desired_table(), c.obs_center, c.obs_velocity, c.obs_appear,
+        c.obs_radius, sc.vehicle_radius, E.heads, E.tails, E.leader, E.lam, E.incident, *out)
+    c.step(u)                                                # B N <= PAIRWISE_MAX_VEHICLES: the array route
+    assert "state" not in c._memo
+    formation, tracking = E.costs_arrays(c.geometry().err)
+    want = (c.p, c.v, c.slot_errors(), *c.clearances(), formation, tracking, c.state())
+    for name, a, b in zip(fastpaths.Advanced._fields, out, want, strict=True):
+        np.testing.assert_array_equal(a, b, err_msg=name)
+    assert np.isfinite(out.obstacle_clearance).all() and out.obstacle_clearance.min() < 2.0

@@ -16,7 +16,10 @@ Each kernel mirrors an array function of :mod:`formation_env.control` or
   row by row: what the batched core's steps call (:mod:`formation_env.sim.fastpaths`), and the
   episode loop's costs;
 * :mod:`.layout`: the batched core's relative geometry (errors to the slots, obstacle offsets
-  and distances) and its packed state vectors, row by row (:mod:`formation_env.sim.fastpaths`).
+  and distances) and its packed state vectors, row by row (:mod:`formation_env.sim.fastpaths`);
+* :mod:`.step`: the batched core's whole step for large batches (the move, then the slots,
+  the obstacles, the clearances, the edge costs and the packed state of the state reached),
+  one pass over each row with the arithmetic of :mod:`.layout` and :mod:`.costs`.
 
 The kernels import nothing else of the package (settings come as arrays: the plan's
 :meth:`~formation_env.control.policy.RolloutPlan.settings`), so the controllers, one layer

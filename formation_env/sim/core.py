@@ -9,7 +9,9 @@ Array shapes (the contract of :mod:`formation_env.sim.dynamics`): positions and 
 
 What follows from a state (the desired slots, the obstacles now, the geometry, the surface
 distances) is computed once per state and kept in one memo, emptied whenever the state changes; the
-batch-size-specialised kernels are in :mod:`formation_env.sim.fastpaths`.
+batch-size-specialised kernels are in :mod:`formation_env.sim.fastpaths`. A large batch's step
+is one compiled pass that leaves in the memo what every step reads of the state reached (the
+clearances, the slot distances, the next edge costs, the packed state), each handed out once.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from .._validate import fits_in_memory, integer, real_array, seed_value
 from ..errors import ArgumentTypeError, InvalidArgumentError, ShapeError
 from . import obstacles as obstacle_arrays
 from .dynamics import step as zoh_step
-from .fastpaths import PAIRWISE_MAX_VEHICLES, EdgeRows, nearest_vehicle_distance, pack_states, sq_norm
+from .fastpaths import PAIRWISE_MAX_VEHICLES, EdgeRows, advance, nearest_vehicle_distance, pack_states, sq_norm
 from .geometry import Geometry, geometry, surface_distances
 from .scenario import Scenario, full_repr
 from .state import StateLayout
@@ -220,6 +222,9 @@ class BatchCore:
 
     def state(self) -> np.ndarray:
         """The global state of every row, (B, state_dim) float64 (see :mod:`formation_env.sim.state`)."""
+        done = self._take("state")
+        if done is not None:
+            return done
         p_d, v_d, a_ref = self.desired()
         op, ov, pres = self.obstacles()
         return pack_states(self.layout, self.p, self.v, p_d, v_d, a_ref, op, ov, self.obs_radius, pres, self.t)
@@ -245,10 +250,30 @@ class BatchCore:
         return arr
 
     def step(self, u: np.ndarray) -> None:
-        """Advance every row by one step with accelerations ``u`` (B, N, m) (already checked)."""
-        self.p, self.v = zoh_step(self.p, self.v, u, self.scenario.dt)
+        """Advance every row by one step with accelerations ``u`` (B, N, m) (already checked).
+
+        Large batches take one compiled pass (:func:`~formation_env.sim.fastpaths.advance`) that
+        also computes what a step reads of the state reached (clearances, slot distances, the
+        next edge costs, the packed state); they wait in the memo, each handed out once.
+        """
+        done = None
+        if self.B * self.N > PAIRWISE_MAX_VEHICLES:
+            obstacles = (self.obs_center, self.obs_velocity, self.obs_appear, self.obs_radius)
+            done = advance(self.p, self.v, u, self.scenario.dt, self.steps + 1, self._desired_table(), obstacles,
+                           self.scenario.vehicle_radius, self._edges, self.layout.dim)
+        if done is None:
+            self.p, self.v = zoh_step(self.p, self.v, u, self.scenario.dt)
+            self._memo = {}
+        else:
+            self.p, self.v = done.p, done.v
+            self._memo = {"slot": done.slot_dist, "state": done.state,
+                          "edge_costs": (done.formation, done.tracking),
+                          "clearances": (done.obstacle_clearance, done.vehicle_clearance)}
         self.steps += 1
-        self._memo = {}
+
+    def _take(self, key: str):
+        """A result :meth:`step` computed ahead, handed out once (the caller may keep or change it), or None."""
+        return self._memo.pop(key, None)
 
     # ------------------------------------------------------------------ costs, contacts
     def running_costs(self, u: np.ndarray) -> dict[str, np.ndarray]:
@@ -257,7 +282,8 @@ class BatchCore:
         ``formation + tracking = e^T G_i e`` (thesis eq. 14/18 in error coordinates; the
         tracking term is the leader's ``g |z_leader - z_ref|^2``), ``control = u_i^T R_ii u_i``.
         """
-        formation, tracking = self._edges.costs(self.geometry().err)
+        ahead = self._take("edge_costs")
+        formation, tracking = self._edges.costs(self.geometry().err) if ahead is None else ahead
         return {"formation": formation, "tracking": tracking, "control": self._r * sq_norm(u)}
 
     def clearances(self) -> tuple[np.ndarray, np.ndarray]:
@@ -266,6 +292,9 @@ class BatchCore:
         Clearances are surface to surface (vehicles are discs of ``vehicle_radius``); ``inf``
         where there is nothing to be near. Negative means contact.
         """
+        ahead = self._take("clearances")
+        if ahead is not None:
+            return ahead
         rv, p, B, N = self.scenario.vehicle_radius, self.p, self.B, self.N
         if self.K:
             obs = np.minimum.reduce(self.surfaces() - rv, axis=2)                     # absent: inf
@@ -280,7 +309,8 @@ class BatchCore:
 
     def slot_errors(self) -> np.ndarray:
         """Distance of every vehicle from its desired slot [m], (B, N)."""
-        return self.geometry().slot_dist
+        ahead = self._memo.get("slot")
+        return self.geometry().slot_dist if ahead is None else ahead
 
 
 def _same(a, b) -> bool:

@@ -14,6 +14,7 @@ Shapes: B rows, N vehicles, m axes; a formation graph of q edges.
 from __future__ import annotations
 
 import types
+from typing import NamedTuple
 
 import numpy as np
 
@@ -30,16 +31,17 @@ _compiled = None
 def compiled_kernels():
     """The core's kernels where numba compiles them, else None (the array code runs).
 
-    A namespace of :mod:`formation_env.compiled.costs` (``.costs``) and
-    :mod:`formation_env.compiled.layout` (``.layout``). Imported on the first step, not with the
-    package: importing numba takes most of a second. Under ``NUMBA_DISABLE_JIT`` the kernels
+    A namespace of :mod:`formation_env.compiled.costs` (``.costs``),
+    :mod:`formation_env.compiled.layout` (``.layout``) and :mod:`formation_env.compiled.step`
+    (``.step``). Imported on the first step, not with the package: importing numba takes most
+    of a second. Under ``NUMBA_DISABLE_JIT`` the kernels
     would run as plain Python loops, far slower than the array code, so the array code runs
     there too.
     """
     global _compiled
     if _compiled is None:
-        from ..compiled import costs, jit, layout
-        _compiled = types.SimpleNamespace(costs=costs, layout=layout) if jit.JIT else False
+        from ..compiled import costs, jit, layout, step
+        _compiled = types.SimpleNamespace(costs=costs, layout=layout, step=step) if jit.JIT else False
     return _compiled or None
 
 
@@ -206,4 +208,47 @@ def pack_states(layout, p, v, p_d, v_d, a_ref, obs_p, obs_v, obs_r, obs_present,
     c = np.ascontiguousarray
     ins = tuple(c(x) for x in (p, v, p_d, v_d, a_ref, obs_p, obs_v, obs_r, obs_present, t)) + (out,)
     over_rows(lambda lo, hi: k.layout.pack_rows(*(x[lo:hi] for x in ins)), len(out))
+    return out
+
+
+class Advanced(NamedTuple):
+    """What :func:`advance` returns: the state reached and what the envs read of it (fresh arrays)."""
+
+    p: np.ndarray                      # (B, N, m) positions
+    v: np.ndarray                      # (B, N, m) velocities
+    slot_dist: np.ndarray              # (B, N) distances from the slots
+    obstacle_clearance: np.ndarray     # (B, N), inf where no obstacle is present
+    vehicle_clearance: np.ndarray      # (B, N)
+    formation: np.ndarray              # (B, N) edge cost rates, as EdgeRows.costs
+    tracking: np.ndarray               # (B, N)
+    state: np.ndarray                  # (B, dim) packed, as pack_states
+
+
+def advance(p, v, u, dt, steps, tables, obstacles, vehicle_radius, edges, dim) -> Advanced | None:
+    """The core's step (:func:`~formation_env.sim.dynamics.step`) and what the envs read of the
+    state reached, in one compiled pass over each row (:mod:`formation_env.compiled.step`), or
+    None where that does not apply: without numba, and for rows past the reference's tables.
+
+    ``steps`` (B,) are the rows' step counts after the move, ``tables`` the reference at every
+    step (positions, velocities, accelerations), ``obstacles`` the rows' (centres, velocities,
+    appearance times, radii), ``edges`` the :class:`EdgeRows` of the costs. The values are
+    those of the array route bit for bit (``tests/test_fastpaths.py``).
+    """
+    k = compiled_kernels()
+    p_tab, v_tab, a_tab = tables
+    if k is None or steps.max() >= len(p_tab):
+        return None
+    B, N, m = p.shape
+    c = np.ascontiguousarray
+    ins = (c(p), c(v), c(u, dtype=float), c(steps, dtype=np.int64))
+    rows = tuple(c(x) for x in obstacles)
+    out = Advanced(np.empty((B, N, m)), np.empty((B, N, m)), *(np.empty((B, N)) for _ in range(5)), np.empty((B, dim)))
+
+    def work(lo, hi):
+        s = slice(lo, hi)
+        k.step.advance_rows(*(x[s] for x in ins), dt, p_tab, v_tab, a_tab, *(x[s] for x in rows),
+                            float(vehicle_radius), edges.heads, edges.tails, edges.leader, edges.lam, edges.incident,
+                            *(x[s] for x in out))
+
+    over_rows(work, B)
     return out
