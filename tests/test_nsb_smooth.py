@@ -315,6 +315,40 @@ def test_no_obstacle_task_reactivates_within_a_second_on_the_thesis_scenarios(th
         assert res.metrics["reactivations"] % 2 == 0, sid
 
 
+def test_the_pairs_that_reactivate_bind_only_through_the_layers_own_moves(thesis_runs):
+    """README: every pair that re-activates within 1 s is one the Nash commands alone keep apart.
+
+    At every step such a pair binds, the Nash commands meet its constraint (``r^T (u_i - u_j) >=
+    b``, the barrier of ``_task`` for the vehicles' distance): it binds only because the layer moves
+    one of the two towards the other, for an obstacle or for another pair.
+    """
+    from formation_env.sim.metrics import reactivations
+
+    params = fe.NASH_NSB_PRESETS["nash-nsb-all"]
+    k_p, k_d, d = params.nsb.k_p, params.nsb.k_d, params.vehicle_safety_distance
+    found = []
+    for sid, res in thesis_runs.items():
+        if fe.get_scenario(sid).reference_policy != "nash-nsb-all":
+            continue
+        K, S, N = res.obs_r.shape[0], res.u.shape[0], res.p.shape[1]
+        for i in range(N):
+            for j in range(i + 1, N):
+                on = res.task_active[:, i, K + j]
+                if not reactivations(on[:, None], res.t):
+                    continue
+                q, qd = res.p[:S, i] - res.p[:S, j], res.v[:S, i] - res.v[:S, j]
+                sigma = np.linalg.norm(q, axis=1)
+                r = q / sigma[:, None]
+                sigma_d = np.sum(r * qd, axis=1)
+                b = k_p * (d - sigma) - k_d * sigma_d - (np.sum(qd * qd, axis=1) - sigma_d ** 2) / sigma
+                slack = np.sum(r * (res.u_nominal[:, i] - res.u_nominal[:, j]), axis=1) - b
+                applied = np.sum(r * (res.u[:, i] - res.u[:, j]), axis=1) - b
+                found.append((sid, i, j, slack[on].min()))
+                assert slack[on].min() > 0.5, (sid, i, j)        # the Nash commands keep them apart
+                assert applied[on].max() < 0.0, (sid, i, j)      # and the applied ones press them together
+    assert len(found) == 4, found                                # the README's four pairs
+
+
 def test_the_switched_layer_jumps_where_the_default_does_not():
     sc = fe.get_scenario("Formation-StaticObstacle-v0")
     params = fe.NashNSBParams(nsb=NSBParams(activation="switched"))
