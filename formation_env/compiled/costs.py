@@ -65,23 +65,31 @@ def player_costs(err, heads, tails, leader, lam, incident, formation, tracking):
             tracking[b, i] = per[incident[i, deg]]
 
 
+@jit(inline=True)
+def nearest_sq(p, b, i):
+    """The squared centre distance of vehicle ``i`` of row ``b`` of ``p`` (B, N, m) to its nearest
+    other vehicle (inf for a team of one), squares summed in axis order. (Each pair twice, with a
+    branch-free minimum, is faster than each pair once.)"""
+    N, m = p.shape[1], p.shape[2]
+    best = np.inf
+    for j in range(N):
+        if j != i:
+            x = p[b, i, 0] - p[b, j, 0]
+            d2 = x * x
+            for c in range(1, m):
+                x = p[b, i, c] - p[b, j, c]
+                d2 = d2 + x * x
+            best = min(best, d2)
+    return best
+
+
 @jit
 def nearest_vehicle_distance(p, out):
     """Centre distance of every vehicle to its nearest other vehicle, ``out`` (B, N), filled in.
 
-    Squared distances are summed in axis order and rooted once, after the minimum, as the array
-    version does. (Each pair twice, with a branch-free minimum, is faster than each pair once.)
+    The root is taken once, after the minimum of the squares, as the array version does.
     """
-    B, N, m = p.shape
+    B, N = p.shape[0], p.shape[1]
     for b in range(B):
         for i in range(N):
-            best = np.inf
-            for j in range(N):
-                if j != i:
-                    x = p[b, i, 0] - p[b, j, 0]
-                    d2 = x * x
-                    for c in range(1, m):
-                        x = p[b, i, c] - p[b, j, c]
-                        d2 = d2 + x * x
-                    best = min(best, d2)
-            out[b, i] = np.sqrt(best)
+            out[b, i] = np.sqrt(nearest_sq(p, b, i))

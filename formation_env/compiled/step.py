@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from .costs import edge_terms, formation_term
+from .costs import edge_terms, formation_term, nearest_sq
 from .jit import jit
 
 
@@ -43,7 +43,7 @@ def advance_rows(p, v, u, steps, dt, p_tab, v_tab, a_tab, center, velocity, appe
     two_rv = 2 * rv
     per = np.empty(lam.shape[0])
     deg = incident.shape[1] - 1
-    err, obs_p, present = np.empty((N, 2 * m)), np.empty((K, m)), np.empty(K, np.bool_)    # one row's
+    err, obs_p, present = np.empty((N, 2 * m)), np.empty((K, m)), np.empty(K, np.bool_)    # one row's scratch
     for b in range(B):
         k = steps[b]
         t = k * dt
@@ -74,20 +74,13 @@ def advance_rows(p, v, u, steps, dt, p_tab, v_tab, a_tab, center, velocity, appe
                         s = s + x * x
                     near = min(near, (math.sqrt(s) - radius[b, j]) - rv)    # surface, less the vehicle
             obs_clear[b, i] = near
-            best = np.inf                         # the nearest vehicle: squares, then one root
-            for j in range(N):
-                if j != i:
-                    x = p_new[b, i, 0] - p_new[b, j, 0]
-                    d2 = x * x
-                    for c in range(1, m):
-                        x = p_new[b, i, c] - p_new[b, j, c]
-                        d2 = d2 + x * x
-                    best = min(best, d2)
-            veh_clear[b, i] = np.sqrt(best) - two_rv
+            veh_clear[b, i] = np.sqrt(nearest_sq(p_new, b, i)) - two_rv     # one root, after the minimum
         edge_terms(err, heads, tails, leader, lam, per)
         for i in range(N):
             formation[b, i] = formation_term(per, incident, i)
             tracking[b, i] = per[incident[i, deg]]
+        # the state as layout.pack_rows packs it, written out: shared as an inlined helper, the same
+        # packing made this kernel 4-12 % slower (median of 30 interleaved calls at B = 4,096, one thread)
         for i in range(N):
             at = 2 * i * m
             for c in range(m):
