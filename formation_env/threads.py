@@ -15,7 +15,8 @@ than two in the reference loop at B = 64 (41,600-44,500 against 49,200-52,200 st
 under load is not measured yet.
 
 **Compiled kernels.** The reference's compiled step works row by row, and rows do not interact,
-and so do the batched core's compiled per-step kernels (costs, geometry, packing the states).
+and so do the batched core's compiled per-step kernels (costs, geometry, packing the states,
+and the fused step of a large batch).
 A batch of :data:`SPLIT_ROWS` rows or more is cut into contiguous blocks, one per thread
 (:func:`over_rows`; the kernels release the GIL). Each row's arithmetic is the same whatever
 the cut, so the results are bit for bit those of one thread. ``EnvOptions(kernel_threads=...)``
