@@ -4,7 +4,7 @@
 zero-order hold, then at the new time what every step reads of the state reached: the
 distances from the slots, the clearances, the players' edge costs and the packed state (the
 observation of the vector env, the policies' input), in one pass over each row instead of a
-dozen (B, N, ...) array passes and five kernel calls. The rest of the geometry (the offsets of
+dozen (B, N, ...) array passes and four kernel calls. The rest of the geometry (the offsets of
 the obstacles, the surface distances) is what the local observations read; the core computes
 it from the new state when one is asked for. The arithmetic is the array code's and the other
 kernels' (:func:`~.layout.relative_rows`, :func:`~.layout.pack_rows`, :func:`~.costs.player_costs`,
