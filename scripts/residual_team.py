@@ -37,11 +37,11 @@ def score(scenario, make, seeds) -> dict:
 
 def _iqm_ratio(runs: np.ndarray, ref: np.ndarray):
     """IQM of Σ J_i / the reference's over (training seed, episode), rliable's stratified interval."""
-    from scipy.stats import trim_mean
+    from rliable.metrics import aggregate_iqm
 
     from train.stats import stratified_interval
 
-    return stratified_interval(runs / ref[None], lambda s: trim_mean(s.ravel(), 0.25))
+    return stratified_interval(runs / ref[None], aggregate_iqm)
 
 
 def report(runs_dir: Path, n_episodes: int) -> str:
