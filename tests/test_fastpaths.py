@@ -215,6 +215,14 @@ def _steps_by_both_routes(monkeypatch, scenario, B, steps, max_episode_steps=Non
     return run(True), run(False)
 
 
+def _assert_same_bits(fused, separate):
+    """Every step's outputs of the two routes equal, bit for bit (all but "took", the route the step took)."""
+    for a, b in zip(fused, separate, strict=True):
+        assert a.keys() == b.keys()
+        for key in a.keys() - {"took"}:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
 @pytest.mark.skipif(not jit.JIT, reason="numba off: the array code is all there is")
 @pytest.mark.parametrize(("sid", "B"), [("Formation-MovingObstacle-v0", 60), ("Formation-Free-v0", 60),
                                         ("Formation-AppearingBigObstacle-v0", 600),
@@ -226,11 +234,7 @@ def test_the_fused_step_gives_the_separate_kernels_bits(monkeypatch, sid, B):
     fused, separate = _steps_by_both_routes(monkeypatch, sc, B, 200 if sid != "3d" else 55)
     assert B * sc.formation.n_vehicles > fastpaths.PAIRWISE_MAX_VEHICLES      # where the core takes it
     assert all(s["took"] for s in fused[:-1]) and not any(s["took"] for s in separate[:-1])
-    for a, b in zip(fused, separate, strict=True):
-        assert a.keys() == b.keys()
-        for key in a:
-            if key != "took":
-                np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    _assert_same_bits(fused, separate)
     if sc.n_obstacle_slots:                                  # obstacles there, and appearing on the way
         there = [np.isfinite(s["obs"]).all(axis=1) for s in fused[:-1]]
         assert there[-1].all()
@@ -253,10 +257,7 @@ def test_the_fused_step_hands_each_result_out_once_and_steps_past_the_tables_wit
     # the tables hold steps 0 .. max_episode_steps; past them the array route steps on, the same values
     fused, separate = _steps_by_both_routes(monkeypatch, sc, 60, 6, max_episode_steps=3)
     assert [s["took"] for s in fused[:-1]] == [True, True, True, False, False, False]
-    for a, b in zip(fused, separate, strict=True):
-        for key in a:
-            if key != "took":
-                np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    _assert_same_bits(fused, separate)
 
 
 @pytest.mark.parametrize("compiled", KERNEL_RUNS)

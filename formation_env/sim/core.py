@@ -10,8 +10,9 @@ Array shapes (the contract of :mod:`formation_env.sim.dynamics`): positions and 
 What follows from a state (the desired slots, the obstacles now, the geometry, the surface
 distances) is computed once per state and kept in one memo, emptied whenever the state changes; the
 batch-size-specialised kernels are in :mod:`formation_env.sim.fastpaths`. A large batch's step
-is one compiled pass that leaves in the memo what every step reads of the state reached (the
-clearances, the slot distances, the next edge costs, the packed state), each handed out once.
+is one compiled pass that leaves in the memo what every step reads of the state reached: the
+clearances, the next edge costs and the packed state, each handed out once, and the slot distances,
+kept like the geometry's.
 """
 
 from __future__ import annotations
@@ -253,8 +254,9 @@ class BatchCore:
         """Advance every row by one step with accelerations ``u`` (B, N, m) (already checked).
 
         Large batches take one compiled pass (:func:`~formation_env.sim.fastpaths.advance`) that
-        also computes what a step reads of the state reached (clearances, slot distances, the
-        next edge costs, the packed state); they wait in the memo, each handed out once.
+        also computes what a step reads of the state reached; they wait in the memo: the
+        clearances, the next edge costs and the packed state each handed out once, the slot
+        distances kept (as the geometry's are).
         """
         done = None
         if self.B * self.N > PAIRWISE_MAX_VEHICLES:
